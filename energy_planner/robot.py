@@ -1,0 +1,335 @@
+"""Robot models: URDF + YAML → Pinocchio model, limits, motor parameters, payload, base pose.
+
+A robot configuration is a YAML file that names its URDF (a path relative to the YAML
+file) and gives, per joint in the URDF's joint order, the limits and the parameters of
+the motor and gear that drive it (the energy-loss model of thesis 3.1)::
+
+    robot_id: ur10
+    urdf: ur10.urdf
+    tool_frame: tool0
+    gravity: [0, 0, -9.81]          # optional, in the base frame
+    joints: [shoulder_pan_joint, ...]
+    limits: {position_min, position_max, velocity, acceleration, jerk, torque}
+    motors: {gear_ratio, torque_constant, back_emf_constant, resistance, inductance,
+             rotor_inertia}
+
+A :class:`Robot` is immutable. ``with_payload`` and ``with_base_pose`` return new robots;
+the Pinocchio ``model`` of a robot must not be mutated (scratch space comes from
+``robot.model.createData()``).
+"""
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Mapping
+
+import numpy as np
+import pinocchio as pin
+import yaml
+
+from energy_planner.errors import ConfigError, InvalidRequestError
+
+LIMIT_KEYS = ('position_min', 'position_max', 'velocity', 'acceleration', 'jerk', 'torque')
+MOTOR_KEYS = ('gear_ratio', 'torque_constant', 'back_emf_constant', 'resistance',
+              'inductance', 'rotor_inertia')
+STANDARD_GRAVITY = (0.0, 0.0, -9.81)
+
+
+@dataclass(frozen=True)
+class JointLimits:
+    """Per-joint limits, each of shape (dof,). Velocity, acceleration, jerk and torque are
+    symmetric: |q̇| ≤ velocity, |q̈| ≤ acceleration, |q⃛| ≤ jerk, |τ| ≤ torque."""
+
+    position_min: np.ndarray
+    position_max: np.ndarray
+    velocity: np.ndarray
+    acceleration: np.ndarray
+    jerk: np.ndarray
+    torque: np.ndarray
+
+
+@dataclass(frozen=True)
+class MotorParameters:
+    """Motor and gear of each joint, each of shape (dof,) (thesis 3.1).
+
+    Motor current and voltage of joint j:
+        i_j = (τ_j / G_j + Jm_j G_j q̈_j) / km_j
+        v_j = r_j i_j + l_j di_j/dt + kg_j G_j q̇_j
+    """
+
+    gear_ratio: np.ndarray          # G
+    torque_constant: np.ndarray     # km [N m / A]
+    back_emf_constant: np.ndarray   # kg [V s / rad]
+    resistance: np.ndarray          # r [ohm]
+    inductance: np.ndarray          # l [H]
+    rotor_inertia: np.ndarray       # Jm [kg m^2]
+
+
+@dataclass(frozen=True)
+class Payload:
+    """A rigid body carried by the tool frame.
+
+    Attributes:
+        mass: [kg], ≥ 0.
+        center_of_mass: Shape (3,), in the tool frame [m].
+        inertia: Shape (3, 3), rotational inertia about the center of mass in tool-frame
+            axes [kg m²]; symmetric positive semi-definite.
+    """
+
+    mass: float
+    center_of_mass: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(3))
+    inertia: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros((3, 3)))
+
+    def __post_init__(self):
+        com = np.asarray(self.center_of_mass, dtype=float)
+        inertia = np.asarray(self.inertia, dtype=float)
+        if inertia.shape == (3,):
+            inertia = np.diag(inertia)
+        object.__setattr__(self, 'center_of_mass', com)
+        object.__setattr__(self, 'inertia', inertia)
+        if not np.isfinite(self.mass) or self.mass < 0:
+            raise InvalidRequestError('payload.mass', f'must be finite and >= 0, got {self.mass}')
+        if com.shape != (3,) or not np.all(np.isfinite(com)):
+            raise InvalidRequestError('payload.center_of_mass', 'must be 3 finite numbers')
+        if inertia.shape != (3, 3) or not np.all(np.isfinite(inertia)):
+            raise InvalidRequestError('payload.inertia', 'must be a finite 3x3 matrix')
+        if not np.allclose(inertia, inertia.T, atol=1e-12):
+            raise InvalidRequestError('payload.inertia', 'must be symmetric')
+        if np.linalg.eigvalsh(inertia).min() < -1e-12:
+            raise InvalidRequestError('payload.inertia', 'must be positive semi-definite')
+
+    @property
+    def is_empty(self) -> bool:
+        return self.mass == 0.0 and not np.any(self.inertia)
+
+    def as_tuple(self) -> tuple:
+        """Plain numbers, for hashing and serialization."""
+        return (float(self.mass), *map(float, self.center_of_mass),
+                *map(float, self.inertia.ravel()))
+
+
+@dataclass(frozen=True)
+class Robot:
+    """A fixed-base serial manipulator with its limits and motors.
+
+    Attributes:
+        robot_id: Name the nodes and requests use.
+        model: Pinocchio model; its root is the robot base frame and ``model.gravity``
+            is gravity expressed in that frame (it changes with the base pose).
+        tool_frame: Name of the end-effector frame that task-space waypoints refer to.
+        joint_names: The joint order of every array, shape (dof,).
+        limits, motors: Per-joint parameters.
+        payload: Carried by the tool frame (already included in ``model``), or None.
+        base_pose: Pose of the base frame in the world (cell) frame.
+        source_hash: Digest of the URDF text and the YAML parameters.
+    """
+
+    robot_id: str
+    model: pin.Model
+    tool_frame: str
+    joint_names: tuple[str, ...]
+    limits: JointLimits
+    motors: MotorParameters
+    source_hash: str
+    payload: Payload | None = None
+    base_pose: pin.SE3 = dataclasses.field(default_factory=pin.SE3.Identity)
+    world_gravity: np.ndarray = dataclasses.field(
+        default_factory=lambda: np.array(STANDARD_GRAVITY))
+
+    @property
+    def dof(self) -> int:
+        return self.model.nq
+
+    @property
+    def tool_frame_id(self) -> int:
+        return self.model.getFrameId(self.tool_frame)
+
+    @property
+    def model_hash(self) -> str:
+        """Digest of everything that determines the robot's dynamics and limits."""
+        payload = self.payload.as_tuple() if self.payload is not None else ()
+        base = tuple(np.round(self.base_pose.homogeneous.ravel(), 12))
+        text = json.dumps([self.source_hash, payload, base,
+                           list(np.round(self.world_gravity, 12))])
+        return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+    def with_payload(self, payload: Payload | None) -> 'Robot':
+        """The same robot carrying ``payload`` on its tool frame (replacing any payload)."""
+        base = self if self.payload is None else self._without_payload()
+        if payload is None or payload.is_empty:
+            return base
+        model = base.model.copy()
+        frame = model.frames[model.getFrameId(self.tool_frame)]
+        body = pin.Inertia(payload.mass, payload.center_of_mass, payload.inertia)
+        # A fixed frame rides on its parent joint: add the payload to that joint's body.
+        model.inertias[frame.parentJoint] = model.inertias[frame.parentJoint] + \
+            frame.placement.act(body)
+        return dataclasses.replace(base, model=model, payload=payload)
+
+    def with_base_pose(self, base_pose: pin.SE3) -> 'Robot':
+        """The same robot with its base at ``base_pose`` in the world frame.
+
+        Only gravity, as seen from the base frame, changes the dynamics:
+        g_base = R_wbᵀ g_world.
+        """
+        model = self.model.copy()
+        model.gravity = pin.Motion(base_pose.rotation.T @ self.world_gravity, np.zeros(3))
+        return dataclasses.replace(self, model=model, base_pose=base_pose.copy())
+
+    def _without_payload(self) -> 'Robot':
+        model = self.model.copy()
+        frame = model.frames[model.getFrameId(self.tool_frame)]
+        body = pin.Inertia(self.payload.mass, self.payload.center_of_mass, self.payload.inertia)
+        model.inertias[frame.parentJoint] = model.inertias[frame.parentJoint] - \
+            frame.placement.act(body)
+        return dataclasses.replace(self, model=model, payload=None)
+
+    def gravity_torque(self, q: np.ndarray) -> np.ndarray:
+        """Static joint torques that hold configuration ``q`` [N m], shape (dof,)."""
+        return pin.computeGeneralizedGravity(self.model, self.model.createData(),
+                                             np.asarray(q, dtype=float)).copy()
+
+    def tool_pose(self, q: np.ndarray) -> pin.SE3:
+        """Pose of the tool frame in the base frame at configuration ``q``."""
+        data = self.model.createData()
+        pin.framesForwardKinematics(self.model, data, np.asarray(q, dtype=float))
+        return data.oMf[self.tool_frame_id].copy()
+
+    def check_configuration(self, q, field: str) -> np.ndarray:
+        """``q`` as an array of shape (dof,), or InvalidRequestError naming ``field``."""
+        q = _finite_vector(q, self.dof, field)
+        low = q < self.limits.position_min - 1e-9
+        high = q > self.limits.position_max + 1e-9
+        if np.any(low | high):
+            j = int(np.flatnonzero(low | high)[0])
+            raise InvalidRequestError(
+                field, f'joint {self.joint_names[j]} at {q[j]:.6g} rad is outside its limits '
+                       f'[{self.limits.position_min[j]:.6g}, {self.limits.position_max[j]:.6g}]')
+        return q
+
+
+def _finite_vector(values, n: int, field: str) -> np.ndarray:
+    try:
+        array = np.asarray(values, dtype=float)
+    except (TypeError, ValueError):
+        raise InvalidRequestError(field, 'must be a list of numbers') from None
+    if array.shape != (n,):
+        raise InvalidRequestError(field, f'has {array.size} values, the robot has {n} joints')
+    if not np.all(np.isfinite(array)):
+        raise InvalidRequestError(field, 'contains NaN or inf')
+    return array
+
+
+def robot_from_parameters(urdf_path: str | Path, limits: Mapping, motors: Mapping, *,
+                          robot_id: str, tool_frame: str, joints=None,
+                          gravity=STANDARD_GRAVITY, source: str | None = None) -> Robot:
+    """Build a :class:`Robot` from a URDF file and dictionaries of per-joint parameters.
+
+    Args:
+        urdf_path: The robot description.
+        limits: The keys of ``LIMIT_KEYS``, each a list of dof numbers.
+        motors: The keys of ``MOTOR_KEYS``, each a list of dof numbers.
+        robot_id: The robot's name.
+        tool_frame: A frame of the URDF.
+        joints: Expected joint names in URDF order; checked against the URDF if given.
+        gravity: Shape (3,), in the world frame (= base frame until a base pose is set).
+        source: Name of the parameter file, used in error messages.
+
+    Raises:
+        ConfigError: naming the file and the key that is missing or inconsistent.
+    """
+    urdf_path = Path(urdf_path)
+    source = source or str(urdf_path)
+    try:
+        urdf_text = urdf_path.read_text()
+    except OSError as error:
+        raise ConfigError(f'{source}: urdf', f'cannot read {urdf_path}: {error.strerror}') \
+            from None
+    try:
+        model = pin.buildModelFromXML(urdf_text)
+    except (RuntimeError, ValueError) as error:
+        raise ConfigError(f'{urdf_path}', f'not a valid URDF: {error}') from None
+    names = tuple(model.names[1:])
+    if model.nq != model.nv or model.nq != len(names):
+        raise ConfigError(f'{urdf_path}', 'only revolute and prismatic joints are supported')
+    if joints is not None:
+        joints = tuple(str(name) for name in joints)
+        if joints != names:
+            raise ConfigError(f'{source}: joints',
+                              f'{list(joints)} do not match the URDF joints {list(names)}')
+    if not model.existFrame(tool_frame):
+        raise ConfigError(f'{source}: tool_frame', f'frame {tool_frame!r} is not in the URDF')
+
+    def arrays(table, keys, section):
+        if not isinstance(table, Mapping):
+            raise ConfigError(f'{source}: {section}', 'missing or not a mapping')
+        out = {}
+        for key in keys:
+            if key not in table:
+                raise ConfigError(f'{source}: {section}.{key}', 'missing')
+            try:
+                value = np.asarray(table[key], dtype=float)
+            except (TypeError, ValueError):
+                raise ConfigError(f'{source}: {section}.{key}', 'must be a list of numbers') \
+                    from None
+            if value.shape != (len(names),):
+                raise ConfigError(f'{source}: {section}.{key}',
+                                  f'has {value.size} values, the URDF has {len(names)} joints')
+            if not np.all(np.isfinite(value)):
+                raise ConfigError(f'{source}: {section}.{key}', 'contains NaN or inf')
+            value.setflags(write=False)
+            out[key] = value
+        return out
+
+    lim = arrays(limits, LIMIT_KEYS, 'limits')
+    mot = arrays(motors, MOTOR_KEYS, 'motors')
+    for key in LIMIT_KEYS[2:]:
+        if np.any(lim[key] <= 0):
+            raise ConfigError(f'{source}: limits.{key}', 'must be > 0')
+    if np.any(lim['position_min'] >= lim['position_max']):
+        raise ConfigError(f'{source}: limits.position_min', 'must be below position_max')
+    for key in ('gear_ratio', 'torque_constant', 'back_emf_constant', 'resistance'):
+        if np.any(mot[key] <= 0):
+            raise ConfigError(f'{source}: motors.{key}', 'must be > 0')
+    for key in ('inductance', 'rotor_inertia'):
+        if np.any(mot[key] < 0):
+            raise ConfigError(f'{source}: motors.{key}', 'must be >= 0')
+
+    gravity = np.asarray(gravity, dtype=float)
+    if gravity.shape != (3,) or not np.all(np.isfinite(gravity)):
+        raise ConfigError(f'{source}: gravity', 'must be 3 finite numbers')
+    model.gravity = pin.Motion(gravity, np.zeros(3))
+    digest = hashlib.sha256(json.dumps(
+        [urdf_text, tool_frame, {k: v.tolist() for k, v in {**lim, **mot}.items()}],
+        sort_keys=True).encode()).hexdigest()[:16]
+    return Robot(robot_id=robot_id, model=model, tool_frame=tool_frame, joint_names=names,
+                 limits=JointLimits(**lim), motors=MotorParameters(**mot),
+                 source_hash=digest, world_gravity=gravity)
+
+
+def load_robot(yaml_path: str | Path) -> Robot:
+    """Load a robot configuration YAML (format in the module docstring).
+
+    Raises:
+        ConfigError: naming the file and the key that is missing or inconsistent.
+    """
+    yaml_path = Path(yaml_path)
+    try:
+        config = yaml.safe_load(yaml_path.read_text())
+    except OSError as error:
+        raise ConfigError(str(yaml_path), f'cannot read: {error.strerror}') from None
+    except yaml.YAMLError as error:
+        raise ConfigError(str(yaml_path), f'not valid YAML: {error}') from None
+    if not isinstance(config, Mapping):
+        raise ConfigError(str(yaml_path), 'must be a mapping')
+    for key in ('robot_id', 'urdf', 'tool_frame', 'limits', 'motors'):
+        if key not in config:
+            raise ConfigError(f'{yaml_path}: {key}', 'missing')
+    return robot_from_parameters(
+        yaml_path.parent / str(config['urdf']), config['limits'], config['motors'],
+        robot_id=str(config['robot_id']), tool_frame=str(config['tool_frame']),
+        joints=config.get('joints'), gravity=config.get('gravity', STANDARD_GRAVITY),
+        source=str(yaml_path))

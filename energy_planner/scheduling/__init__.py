@@ -1,0 +1,1 @@
+"""Energy-optimal scheduling of tasks over several robots (thesis chapter 4)."""

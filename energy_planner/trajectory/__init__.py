@@ -1,0 +1,1 @@
+"""Energy-optimal point-to-point trajectories (thesis chapter 3)."""

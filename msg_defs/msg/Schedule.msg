@@ -1,0 +1,12 @@
+# The cell's schedule: every task, and each robot's timeline.
+std_msgs/Header header
+uint8 objective                    # TrajectoryProblem objective constant
+ScheduledTask[] tasks
+string[] robot_ids
+trajectory_msgs/JointTrajectory[] timelines   # one per robot_ids entry; header.stamp = its start
+float64 predicted_energy
+float64 realized_energy            # optimized trajectories
+float64 idle_energy                # holding still against gravity between tasks
+float64 baseline_energy            # every task time-optimal (Ruckig), idle counted
+uint64[] missing_sequences         # gaps detected in ObjectArrival.sequence
+uint64[] duplicate_sequences
