@@ -1,0 +1,61 @@
+"""Inverse dynamics and its derivatives at a batch of trajectory points (thesis 2.3.3).
+
+    τ = M(q) q̈ + C(q, q̇) q̇ + g(q)                                   (3.1.1)
+
+evaluated by Pinocchio's recursive Newton–Euler algorithm, and its partial derivatives
+∂τ/∂q, ∂τ/∂q̇ and ∂τ/∂q̈ = M(q) by ``computeRNEADerivatives`` (the recursive differential
+inverse dynamics of thesis Algorithm 3). Gravity, payload and base orientation live in
+the Pinocchio model.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+
+
+@dataclass(frozen=True)
+class DynamicsDerivatives:
+    """τ and its partial derivatives at N points.
+
+    Attributes:
+        tau: Shape (N, dof).
+        dtau_dq, dtau_dqd, mass: Shape (N, dof, dof); ``[n, i, j] = ∂τ_i/∂x_j`` at point n,
+            with ∂τ/∂q̈ = M(q) symmetric.
+    """
+
+    tau: np.ndarray
+    dtau_dq: np.ndarray
+    dtau_dqd: np.ndarray
+    mass: np.ndarray
+
+    def pullback(self, d_tau: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Chain rule for a function of τ: given ∂f/∂τ (N, dof), return ∂f/∂q, ∂f/∂q̇ and
+        ∂f/∂q̈ through τ, each (N, dof)."""
+        return (np.einsum('ni,nij->nj', d_tau, self.dtau_dq),
+                np.einsum('ni,nij->nj', d_tau, self.dtau_dqd),
+                np.einsum('ni,nij->nj', d_tau, self.mass))
+
+
+def inverse_dynamics(model: pin.Model, data: pin.Data, q: np.ndarray, qd: np.ndarray,
+                     qdd: np.ndarray) -> np.ndarray:
+    """τ at N points, shape (N, dof), from q, q̇, q̈ of shape (N, dof)."""
+    return np.array([pin.rnea(model, data, q[n], qd[n], qdd[n]) for n in range(len(q))])
+
+
+def inverse_dynamics_derivatives(model: pin.Model, data: pin.Data, q: np.ndarray,
+                                 qd: np.ndarray, qdd: np.ndarray) -> DynamicsDerivatives:
+    """τ and ∂τ/∂(q, q̇, q̈) at N points, from q, q̇, q̈ of shape (N, dof)."""
+    n_points, dof = q.shape
+    tau = np.empty((n_points, dof))
+    dtau_dq = np.empty((n_points, dof, dof))
+    dtau_dqd = np.empty((n_points, dof, dof))
+    mass = np.empty((n_points, dof, dof))
+    for n in range(n_points):
+        pin.computeRNEADerivatives(model, data, q[n], qd[n], qdd[n])
+        tau[n] = data.tau
+        dtau_dq[n] = data.dtau_dq
+        dtau_dqd[n] = data.dtau_dv
+        mass[n] = data.M
+    return DynamicsDerivatives(tau, dtau_dq, dtau_dqd, mass)

@@ -1,0 +1,548 @@
+"""The energy-optimal trajectory problem assembled for NLopt (thesis 3.4, eq. 3.4.21).
+
+    minimize    J(x) = Σ_s T_s Σ_k w_k Ẽ_s(s_k)                       (Gauss–Legendre)
+    subject to  q_min ≤ D₀Z z_s ≤ q_max                                (convex hull, 3.2.9)
+                |D₁Z z_s| ≤ q̇_max T_s,   |D₂Z z_s| ≤ q̈_max T_s²
+                |τ_s(s_j)| ≤ τ_max at torque sample points s_j
+                Σ T_s = t_b − t_a for given passing times; bounds on a free duration
+
+The velocity and acceleration hull conditions are the convex-hull bounds on the control
+points of q̇ = q̃'/T and q̈ = q̃''/T², multiplied through by T_s > 0 so that they stay
+exact when T_s and boundary derivatives are decision variables together (then z_s holds
+the products T q̇ and T² q̈ and the rows are bilinear; their Jacobians are exact).
+
+Every function value comes with its analytic gradient: the chain
+x → y_s = (z_s, T_s) (``problem.DecisionLayout``) → q, q̇, q̈ at the evaluation points
+(constant basis matrices, ``spline``) → τ and ∂τ/∂(q, q̇, q̈) (``dynamics``) → Ẽ
+(``energy``). One evaluation serves the objective and all constraints at the same x.
+
+After the solve the trajectory is checked independently on a dense uniform grid
+(``evaluate``); torque limits, imposed only at sample points, are re-imposed at the
+worst violations and the problem re-solved, warm-started, until they hold.
+"""
+from __future__ import annotations
+
+import logging
+import time
+from dataclasses import dataclass
+from typing import Callable
+
+import nlopt
+import numpy as np
+
+from energy_planner.trajectory import energy, evaluate
+from energy_planner.trajectory.dynamics import inverse_dynamics_derivatives
+from energy_planner.trajectory.objective import Objective
+from energy_planner.trajectory.problem import TrajectoryProblem
+from energy_planner.trajectory.quadrature import GaussLegendre
+from energy_planner.trajectory.result import PlannedTrajectory, PlanResult, Status
+
+log = logging.getLogger(__name__)
+
+# Limit ratios the independent check accepts (1 + this).
+LIMIT_TOLERANCE = 1e-3
+# Constraint tolerance inside the solver, in the scaled units of the rows (ratios, s, s²).
+CONSTRAINT_TOLERANCE = 1e-7
+# Rounds of torque-point refinement after the first solve.
+REFINEMENT_ROUNDS = 4
+REFINEMENT_POINTS = 6
+# Rows whose ratio exceeds 1 − this at the start of a solve enter the working set.
+WORKING_MARGIN = 0.3
+# A point counts as feasible when no row is violated by more than this.
+FEASIBILITY_TOLERANCE = 1e-6
+FTOL_REL = 1e-9
+XTOL_REL = 1e-8
+
+
+@dataclass(frozen=True)
+class Progress:
+    """Reported after every objective evaluation."""
+
+    iteration: int
+    cost: float                # the optimizer's objective at the current iterate
+    max_violation: float       # largest constraint violation there (scaled units)
+    elapsed_s: float
+
+
+class Canceled(Exception):
+    """Raised inside the solver's callbacks to stop it."""
+
+
+@dataclass(frozen=True)
+class _Evaluation:
+    cost: float
+    gradient: np.ndarray
+    inequality: np.ndarray
+    inequality_jacobian: np.ndarray
+
+
+class _SectorPoints:
+    """The normalized times where one sector is evaluated and the basis matrices there.
+
+    Layout of ``s``: the quadrature nodes, then (for integrands with a current rate) the
+    nodes − δ̃ and + δ̃, then the torque sample points not among the nodes.
+    """
+
+    def __init__(self, problem: TrajectoryProblem, quadrature: GaussLegendre,
+                 torque_extra: np.ndarray):
+        nodes = quadrature.nodes
+        n = len(nodes)
+        parts = [nodes]
+        self.rate = energy.needs_current_rate(problem.objective)
+        if self.rate:
+            parts += [nodes - energy.RATE_STEP, nodes + energy.RATE_STEP]
+        self.torque_extra = np.asarray(torque_extra, dtype=float)
+        parts.append(self.torque_extra)
+        self.s = np.concatenate(parts)
+        self.quad = slice(0, n)
+        self.minus = slice(n, 2 * n) if self.rate else None
+        self.plus = slice(2 * n, 3 * n) if self.rate else None
+        first_extra = 3 * n if self.rate else n
+        self.torque = np.concatenate([np.arange(n), first_extra + np.arange(len(torque_extra))])
+        spline = problem.spline
+        self.basis = tuple(spline.evaluation_matrix(self.s, r) for r in range(3))
+
+
+class TrajectoryOptimizer:
+    """Objective, constraints and their Jacobians of one problem, and the NLopt solve.
+
+    Immutable problem data (basis matrices, quadrature, limits, hull matrices) is built
+    once; ``_pin_data`` and the one-entry evaluation cache are the workspace.
+    """
+
+    def __init__(self, problem: TrajectoryProblem, torque_extra=None):
+        self.problem = problem
+        self.layout = problem.layout
+        self.robot = problem.robot
+        self.quadrature = GaussLegendre(problem.options.quadrature_points)
+        n_sectors = problem.n_sectors
+        if torque_extra is None:
+            # Sector ends: Gauss nodes never reach them, and torque often peaks there.
+            torque_extra = [np.array([0.0, 1.0]) if s == 0 else np.array([1.0])
+                            for s in range(n_sectors)]
+        self.torque_extra = [np.asarray(t, dtype=float) for t in torque_extra]
+        self.points = [_SectorPoints(problem, self.quadrature, t) for t in self.torque_extra]
+        self._pin_data = self.robot.model.createData()
+        self._cache_x = None
+        self._cache = None
+        self._build_hull_rows()
+        self.a_eq, self.b_eq, self.a_in, self.b_in = self.layout.duration_constraints()
+        self._select_variable_hull_rows()
+        # The working set: inequality rows passed to the solver (indices per sector into
+        # the torque rows and into the variable hull rows). Rows far from their limit
+        # stay out; SLSQP's cost grows with the number of rows.
+        self._working_torque = [np.zeros(0, int) for _ in range(n_sectors)]
+        self._working_hull = [np.zeros(0, int) for _ in range(n_sectors)]
+
+    # --- constraints on control points (convex hull) ----------------------------------
+
+    def _build_hull_rows(self):
+        """Per sector: g = K vec(z) + offset − [p ≥ 1] T^p, p ∈ {0, 1, 2} per row."""
+        spline, limits, dof = self.problem.spline, self.robot.limits, self.robot.dof
+        eye = np.eye(dof)
+        half_range = (limits.position_max - limits.position_min) / 2.0
+        blocks, offsets, powers = [], [], []
+        for r, scale, power in ((0, half_range, 0), (1, limits.velocity, 1),
+                                (2, limits.acceleration, 2)):
+            hull = np.kron(spline.hull_matrix(r), eye) / np.tile(scale, len(spline.hull_matrix(r)))[:, None]
+            n_rows = hull.shape[0]
+            if r == 0:
+                upper = -np.tile(limits.position_max / half_range, n_rows // dof)
+                lower = np.tile(limits.position_min / half_range, n_rows // dof)
+            else:
+                upper = lower = np.zeros(n_rows)
+            blocks += [hull, -hull]
+            offsets += [upper, lower]
+            powers += [np.full(n_rows, power)] * 2
+        self._hull_k = np.vstack(blocks)
+        self._hull_offset = np.concatenate(offsets)
+        self._hull_power = np.concatenate(powers)
+
+    def _hull_values(self, z: np.ndarray, T: float, rows: np.ndarray):
+        """Rows ``rows`` of the hull constraints of one sector and their ∂/∂y_s."""
+        k = self._hull_k[rows]
+        power = self._hull_power[rows]
+        value = k @ z.ravel() + self._hull_offset[rows] - np.where(power > 0, T ** power, 0.0)
+        jac = np.hstack([k, -(power * np.where(power > 0, T ** np.maximum(power - 1, 0),
+                                                 0.0))[:, None]])
+        return value, jac
+
+    def _select_variable_hull_rows(self):
+        """Keep the hull rows that depend on x. The others are constants (only given
+        boundary conditions and fixed durations enter them) and must already hold."""
+        rng = np.random.default_rng(0)
+        x0 = self.layout.initial_guess()
+        probe = x0 + 0.1 * rng.standard_normal(x0.size)
+        lower, upper = self.layout.bounds()
+        probe = np.clip(probe, lower, upper)
+        all_rows = np.arange(len(self._hull_k))
+        self._hull_rows = []
+        for s in range(self.problem.n_sectors):
+            z, T, jac_y = self.layout.sector_state(probe, s)
+            _, jac = self._hull_values(z, T, all_rows)
+            variable = np.any(jac @ jac_y != 0.0, axis=1)
+            z0, T0, _ = self.layout.sector_state(x0, s)
+            constant_values, _ = self._hull_values(z0, T0, all_rows[~variable])
+            if constant_values.size and constant_values.max() > CONSTRAINT_TOLERANCE:
+                raise _Infeasible(
+                    f'sector {s} (waypoints {s}→{s + 1}): the given boundary conditions and '
+                    f'duration {T0:.4g} s violate the velocity or acceleration limits')
+            self._hull_rows.append(all_rows[variable])
+
+    # --- one evaluation: objective, gradient, inequalities, Jacobian ------------------
+
+    def evaluate(self, x: np.ndarray) -> _Evaluation:
+        """Objective, gradient, every inequality row, and the Jacobian of the rows in the
+        working set (``self.working``), at x."""
+        if self._cache_x is not None and np.array_equal(x, self._cache_x):
+            return self._cache
+        problem, robot, layout = self.problem, self.robot, self.layout
+        weights = self.quadrature.weights
+        tau_max = robot.limits.torque
+        dof = robot.dof
+        cost = 0.0
+        gradient = np.zeros(layout.size)
+        rows, jacobians = [], []
+        for s, points in enumerate(self.points):
+            z, T, jac_y = layout.sector_state(x, s)
+            a0, a1, a2 = points.basis
+            q, qd, qdd = a0 @ z, a1 @ z / T, a2 @ z / T ** 2
+            dyn = inverse_dynamics_derivatives(robot.model, self._pin_data, q, qd, qdd)
+
+            # Integrand at the nodes and its sensitivities at every point.
+            quad = points.quad
+            if problem.objective is Objective.EFFORT:
+                e = energy.effort(dyn.tau[quad])
+            else:
+                e = energy.energy_loss(
+                    robot.motors, dyn.tau[quad], qd[quad], qdd[quad],
+                    dyn.tau[points.minus], qdd[points.minus], dyn.tau[points.plus],
+                    qdd[points.plus], T,
+                    shared_bus=problem.objective is Objective.ENERGY_LOSS_SHARED_BUS,
+                    smoothing=problem.options.smoothing_w)
+            cost += T * weights @ e.value
+            w = (T * weights)[:, None]
+            d_tau = np.zeros_like(q)
+            d_qd = np.zeros_like(q)
+            d_qdd = np.zeros_like(q)
+            d_tau[quad] = w * e.d_tau
+            if e.d_qd is not None:
+                d_qd[quad] = w * e.d_qd
+                d_qdd[quad] = w * e.d_qdd
+            if points.rate:
+                d_tau[points.minus] = w * e.d_tau_minus
+                d_qdd[points.minus] = w * e.d_qdd_minus
+                d_tau[points.plus] = w * e.d_tau_plus
+                d_qdd[points.plus] = w * e.d_qdd_plus
+            g_q, g_v, g_a = dyn.pullback(d_tau)
+            g_v += d_qd
+            g_a += d_qdd
+            d_z = a0.T @ g_q + a1.T @ g_v / T + a2.T @ g_a / T ** 2
+            d_T = weights @ e.value - (np.sum(g_v * qd) + 2.0 * np.sum(g_a * qdd)) / T
+            if e.d_duration is not None:
+                d_T += T * weights @ e.d_duration
+            gradient += np.concatenate([d_z.ravel(), [d_T]]) @ jac_y
+
+            # Torque limits at the torque sample points: ±τ/τ_max − 1 ≤ 0, rows ordered
+            # (sign, point, joint).
+            idx = points.torque
+            ratio = (dyn.tau[idx] / tau_max).ravel()
+            rows += [ratio - 1.0, -ratio - 1.0]
+            working = self._working_torque[s]
+            if working.size:
+                point = working // dof % len(idx)
+                joint = working % dof
+                sign = np.where(working < len(ratio), 1.0, -1.0)[:, None]
+                n = idx[point]
+                # ∂τ_i/∂z[m, j] = (∂τ/∂q A0 + ∂τ/∂q̇ A1/T + M A2/T²)[n, i, m, j]
+                d_tau_dz = (np.einsum('rj,rm->rmj', dyn.dtau_dq[n, joint], a0[n]) +
+                            np.einsum('rj,rm->rmj', dyn.dtau_dqd[n, joint], a1[n] / T) +
+                            np.einsum('rj,rm->rmj', dyn.mass[n, joint], a2[n] / T ** 2))
+                d_tau_dT = -(np.einsum('rj,rj->r', dyn.dtau_dqd[n, joint], qd[n]) +
+                             2.0 * np.einsum('rj,rj->r', dyn.mass[n, joint], qdd[n])) / T
+                jac = np.hstack([d_tau_dz.reshape(len(working), -1), d_tau_dT[:, None]])
+                jacobians.append(sign * jac / tau_max[joint][:, None] @ jac_y)
+
+            hull, jac_hull = self._hull_values(z, T, self._hull_rows[s])
+            rows.append(hull)
+            jacobians.append(jac_hull[self._working_hull[s]] @ jac_y)
+
+        if len(self.b_in):
+            rows.append(self.a_in @ x - self.b_in)
+            jacobians.append(self.a_in)
+        result = _Evaluation(cost, gradient, np.concatenate(rows),
+                             np.vstack(jacobians) if jacobians else np.zeros((0, layout.size)))
+        self._cache_x, self._cache = x.copy(), result
+        return result
+
+    def _row_ratios(self, inequality: np.ndarray, x: np.ndarray) -> np.ndarray:
+        """Every inequality row as ratio − 1 (≤ 0 within the limit): the velocity and
+        acceleration hull rows are divided by T and T², the others already are ratios."""
+        out = inequality.copy()
+        start = 0
+        for s, points in enumerate(self.points):
+            start += 2 * len(points.torque) * self.robot.dof
+            power = self._hull_power[self._hull_rows[s]]
+            T = self.layout.sector_duration(x, s)
+            stop = start + len(power)
+            out[start:stop] /= np.where(power > 0, T ** power, 1.0)
+            start = stop
+        return out
+
+    def set_working_set(self, x: np.ndarray, margin: float) -> bool:
+        """Put every row whose ratio at x exceeds 1 − margin into the working set (rows
+        already in it stay). Returns whether the set grew."""
+        self._cache_x = None
+        ratios = self._row_ratios(self.evaluate(x).inequality, x)
+        grew = False
+        start = 0
+        for s, points in enumerate(self.points):
+            n_torque = 2 * len(points.torque) * self.robot.dof
+            n_hull = len(self._hull_rows[s])
+            torque = np.flatnonzero(ratios[start:start + n_torque] > -margin)
+            hull = np.flatnonzero(ratios[start + n_torque:start + n_torque + n_hull] > -margin)
+            new_torque = np.union1d(self._working_torque[s], torque)
+            new_hull = np.union1d(self._working_hull[s], hull)
+            grew |= len(new_torque) > len(self._working_torque[s]) or \
+                len(new_hull) > len(self._working_hull[s])
+            self._working_torque[s], self._working_hull[s] = new_torque, new_hull
+            start += n_torque + n_hull
+        self._cache_x = None
+        return grew
+
+    def _working_mask(self) -> np.ndarray:
+        """Boolean mask of the working set over all inequality rows."""
+        masks = []
+        for s, points in enumerate(self.points):
+            n_torque = 2 * len(points.torque) * self.robot.dof
+            torque = np.zeros(n_torque, bool)
+            torque[self._working_torque[s]] = True
+            hull = np.zeros(len(self._hull_rows[s]), bool)
+            hull[self._working_hull[s]] = True
+            masks += [torque, hull]
+        masks.append(np.ones(len(self.b_in), bool))
+        return np.concatenate(masks)
+
+    def max_violation(self, x: np.ndarray) -> float:
+        """Largest violation over every inequality row (not only the working set) and the
+        equalities, in the rows' scaled units."""
+        ev = self.evaluate(x)
+        violation = max(float(ev.inequality.max(initial=0.0)), 0.0)
+        if len(self.b_eq):
+            violation = max(violation, float(np.abs(self.a_eq @ x - self.b_eq).max()))
+        return violation
+
+    # --- the solve ---------------------------------------------------------------------
+
+    def solve(self, x0: np.ndarray, deadline: float, *, feedback=None, cancel=None,
+              counter=None) -> tuple[np.ndarray | None, str]:
+        """SLSQP from x0 until convergence or ``deadline`` (time.monotonic()).
+
+        The working set starts with the rows within WORKING_MARGIN of their limit at x0;
+        whenever a solve ends with a row outside the set violated, those near their limit
+        join and the solve resumes from there.
+
+        Returns the best point seen that satisfies every row (None if none) and the
+        stopping reason.
+        """
+        lower, upper = self.layout.bounds()
+        x = np.clip(x0, lower, upper)
+        self.set_working_set(x, WORKING_MARGIN)
+        reason = 'not started'
+        best_x, best_cost = None, np.inf
+        while True:
+            candidate, reason = self._solve_working_set(x, deadline, feedback, cancel,
+                                                        counter if counter is not None else [0])
+            if candidate is not None:
+                ev = self.evaluate(candidate)
+                if self.max_violation(candidate) <= FEASIBILITY_TOLERANCE and ev.cost < best_cost:
+                    best_x, best_cost = candidate, ev.cost
+                x = candidate
+            if candidate is None or reason in ('canceled', 'time budget reached') or \
+                    not self.set_working_set(x, WORKING_MARGIN / 10):
+                return best_x, reason
+
+    def _solve_working_set(self, x0, deadline, feedback, cancel, counter):
+        layout = self.layout
+        lower, upper = layout.bounds()
+        scale = max(abs(self.evaluate(x0).cost), 1e-9)
+        mask = self._working_mask()
+        started = time.monotonic()
+        last = {'x': None}
+
+        def objective(x, grad):
+            if cancel is not None and cancel():
+                raise Canceled()
+            ev = self.evaluate(x)
+            counter[0] += 1
+            last['x'] = x.copy()
+            if feedback is not None:
+                feedback(Progress(counter[0], ev.cost, self.max_violation(x),
+                                  time.monotonic() - started))
+            if grad.size:
+                grad[:] = ev.gradient / scale
+            return ev.cost / scale
+
+        def inequalities(result, x, grad):
+            ev = self.evaluate(x)
+            result[:] = ev.inequality[mask]
+            if grad.size:
+                grad[:] = ev.inequality_jacobian
+
+        def equalities(result, x, grad):
+            result[:] = self.a_eq @ x - self.b_eq
+            if grad.size:
+                grad[:] = self.a_eq
+
+        opt = nlopt.opt(nlopt.LD_SLSQP, layout.size)
+        opt.set_lower_bounds(lower)
+        opt.set_upper_bounds(upper)
+        opt.set_min_objective(objective)
+        if mask.any():
+            opt.add_inequality_mconstraint(inequalities,
+                                           np.full(int(mask.sum()), CONSTRAINT_TOLERANCE))
+        if len(self.b_eq):
+            opt.add_equality_mconstraint(equalities, np.full(len(self.b_eq), 1e-10))
+        opt.set_ftol_rel(FTOL_REL)
+        opt.set_xtol_rel(XTOL_REL)
+        remaining = deadline - time.monotonic()
+        if remaining <= 0:
+            return None, 'time budget reached'
+        opt.set_maxtime(remaining)
+        try:
+            x = opt.optimize(x0)
+            return x, _RESULT_NAMES.get(opt.last_optimize_result(), 'stopped')
+        except nlopt.RoundoffLimited:
+            return last['x'], 'roundoff-limited'
+        except Canceled:
+            return last['x'], 'canceled'
+        except (RuntimeError, ValueError) as error:
+            return last['x'], f'solver failure ({error})'
+
+
+_RESULT_NAMES = {
+    nlopt.SUCCESS: 'converged',
+    nlopt.STOPVAL_REACHED: 'objective reached the stop value',
+    nlopt.FTOL_REACHED: 'converged (relative change of the objective below tolerance)',
+    nlopt.XTOL_REACHED: 'converged (relative step below tolerance)',
+    nlopt.MAXEVAL_REACHED: 'evaluation limit reached',
+    nlopt.MAXTIME_REACHED: 'time budget reached',
+}
+
+
+class _Infeasible(Exception):
+    """A problem that no trajectory can satisfy, detected before the solve."""
+
+
+def plan(problem: TrajectoryProblem, *, initial: np.ndarray | None = None,
+         feedback: Callable[[Progress], None] | None = None,
+         cancel: Callable[[], bool] | None = None) -> PlanResult:
+    """Solve an energy-optimal point-to-point problem.
+
+    Args:
+        problem: The validated problem.
+        initial: A decision vector to start from (e.g. the solution of a neighbouring
+            problem); by default ``DecisionLayout.initial_guess``.
+        feedback: Called after every objective evaluation.
+        cancel: Polled at every evaluation; returning True stops the solve.
+
+    Returns:
+        A result whose status is SUCCESS only when the independent check on a dense grid
+        finds every limit held (ratios ≤ 1 + LIMIT_TOLERANCE).
+    """
+    started = time.monotonic()
+    deadline = started + problem.options.time_budget_s
+    counter = [0]
+
+    def finish(status, message, x, termination, trajectory=None, checked=None):
+        cost, limits, boundary = float('nan'), None, float('nan')
+        if checked is not None:
+            trajectory, cost, limits, boundary = checked
+        return PlanResult(status=status, message=message, trajectory=trajectory, cost=cost,
+                          objective=problem.objective,
+                          solve_time_s=time.monotonic() - started, iterations=counter[0],
+                          termination=termination, limits=limits, boundary_error=boundary,
+                          robot=problem.robot, decision=x)
+
+    try:
+        optimizer = TrajectoryOptimizer(problem)
+    except _Infeasible as error:
+        return finish(Status.INFEASIBLE, str(error), None, 'not started')
+    x0 = problem.layout.initial_guess() if initial is None else np.asarray(initial, float)
+
+    best_x, best_check, termination = None, None, 'not started'
+    for attempt in range(REFINEMENT_ROUNDS + 1):
+        x, termination = optimizer.solve(x0 if best_x is None else best_x, deadline,
+                                         feedback=feedback, cancel=cancel, counter=counter)
+        if termination == 'canceled' and x is None:
+            return finish(Status.CANCELED, 'canceled before a feasible point was found',
+                          best_x, termination)
+        if x is None:
+            break
+        checked = check(problem, optimizer.layout, x)
+        best_x, best_check = x, checked
+        if checked[2].torque <= 1.0 + LIMIT_TOLERANCE or termination == 'canceled':
+            break
+        if time.monotonic() >= deadline:
+            break
+        optimizer = TrajectoryOptimizer(problem, _refined_torque_points(optimizer, checked[0]))
+
+    if best_check is None:
+        if termination == 'time budget reached' or time.monotonic() >= deadline:
+            return finish(Status.TIMEOUT, f'no feasible point within the time budget of '
+                                          f'{problem.options.time_budget_s:g} s', None,
+                          termination)
+        return finish(Status.INFEASIBLE if 'roundoff' not in termination else
+                      Status.NOT_CONVERGED,
+                      f'no trajectory satisfies every limit (solver: {termination})', None,
+                      termination)
+    limits = best_check[2]
+    if termination == 'canceled':
+        return finish(Status.CANCELED, 'canceled; the best feasible point so far is attached',
+                      best_x, termination, checked=best_check)
+    if not limits.within(LIMIT_TOLERANCE):
+        return finish(Status.INFEASIBLE,
+                      f'the best trajectory found violates a limit by the independent check '
+                      f'(worst ratio {limits.worst():.4f})', best_x, termination,
+                      checked=best_check)
+    return finish(Status.SUCCESS, termination, best_x, termination, checked=best_check)
+
+
+def check(problem: TrajectoryProblem, layout, x: np.ndarray):
+    """The trajectory of x and its independent check: (trajectory, exact cost, limit
+    ratios, boundary error) on ``evaluate.REFEREE_SAMPLES`` uniform samples."""
+    trajectory = PlannedTrajectory(problem.spline,
+                                   tuple(layout.sector_state(x, s)[0]
+                                         for s in range(problem.n_sectors)),
+                                   layout.durations(x))
+    robot = problem.robot
+    samples = trajectory.sample(evaluate.uniform_grid(trajectory.duration))
+    tau = evaluate.joint_torques(robot, samples.q, samples.qd, samples.qdd)
+    cost = evaluate.cost(robot, problem.objective, samples, tau=tau)
+    limits = evaluate.limit_ratios(robot, samples, tau=tau)
+    at_waypoints = trajectory.sample(trajectory.waypoint_times)
+    errors = [0.0]
+    for w, wp in enumerate(problem.waypoints):
+        for given, value in ((wp.position, at_waypoints.q[w]), (wp.velocity, at_waypoints.qd[w]),
+                             (wp.acceleration, at_waypoints.qdd[w])):
+            if given is not None:
+                errors.append(float(np.abs(value - given).max()))
+    return trajectory, cost, limits, max(errors)
+
+
+def _refined_torque_points(optimizer: TrajectoryOptimizer, trajectory: PlannedTrajectory):
+    """The torque sample points plus, per sector, the normalized times of the worst
+    violations on a dense grid."""
+    robot = optimizer.robot
+    grid = np.linspace(0.0, 1.0, 401)
+    refined = []
+    for s, extra in enumerate(optimizer.torque_extra):
+        T = trajectory.durations[s]
+        t = trajectory.waypoint_times[s] + grid * T
+        samples = trajectory.sample(t)
+        tau = evaluate.joint_torques(robot, samples.q, samples.qd, samples.qdd)
+        ratio = np.abs(tau / robot.limits.torque).max(axis=1)
+        worst = grid[np.argsort(ratio)[::-1][:REFINEMENT_POINTS]]
+        worst = worst[ratio[np.searchsorted(grid, worst)] > 1.0]
+        refined.append(np.unique(np.concatenate([extra, worst])))
+    return refined

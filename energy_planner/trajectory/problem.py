@@ -1,0 +1,514 @@
+"""Planning problems: waypoints, sectors, given/free conditions, and the decision vector
+(thesis 3.1 and 3.4).
+
+W waypoints split the motion into W − 1 sectors (eq. 3.1.3). At each waypoint the
+position q, velocity q̇, acceleration q̈ and passing time t are given or free; free ones
+are decision variables. Sector s runs from waypoint s to s + 1 for T_s = t_{s+1} − t_s
+and is a B-spline with k free interior control points per joint (``spline``).
+
+The decision vector x holds, in this order:
+
+    for each sector s:     its interior control points, k × dof
+    for each waypoint w:   q_w, q̇_w, q̈_w where free, dof each
+    for each sector s:     T_s where it is not fixed by given passing times
+
+A sector's duration is fixed when the passing times of both its ends are given. A run of
+sectors between two given times is free inside, with the linear equality Σ T_s equal to
+the time between them; a trailing run after the last given time is free, with optional
+bounds on the total duration.
+"""
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+from functools import cached_property
+
+import numpy as np
+import pinocchio as pin
+
+from energy_planner.errors import InvalidRequestError
+from energy_planner.robot import Robot
+from energy_planner.trajectory import ik
+from energy_planner.trajectory.objective import Objective
+from energy_planner.trajectory.quadrature import DEFAULT_POINTS
+from energy_planner.trajectory.spline import BOUNDARY_ROWS, SectorSpline
+
+# Free interior control points per sector and joint; chosen by the study in
+# docs/BENCHMARKS.md ("control points").
+DEFAULT_INTERIOR_CONTROL_POINTS = 4
+MIN_SECTOR_DURATION_S = 0.01
+MAX_SECTOR_DURATION_S = 1000.0
+
+
+@dataclass(frozen=True)
+class Waypoint:
+    """A joint-space waypoint. ``None`` marks a free condition.
+
+    Attributes:
+        position: q, shape (dof,); None (free) is allowed at interior waypoints only.
+        velocity: q̇, shape (dof,) or a scalar that broadcasts; default 0 (given).
+        acceleration: q̈, likewise.
+        time: Passing time [s] of an interior waypoint; None (free) by default. The first
+            waypoint passes at 0 and the last at the problem's duration.
+        position_guess: Initial guess for a free position.
+    """
+
+    position: np.ndarray | None
+    velocity: np.ndarray | float | None = 0.0
+    acceleration: np.ndarray | float | None = 0.0
+    time: float | None = None
+    position_guess: np.ndarray | None = None
+
+
+@dataclass(frozen=True)
+class TaskSpaceWaypoint:
+    """A waypoint given as the tool frame's pose in the base frame (thesis Fig. 3.2).
+
+    Attributes:
+        pose: The tool pose.
+        twist: Tool-frame twist (linear, angular), shape (6,); None = free; default 0.
+        accel: Tool-frame spatial acceleration, shape (6,); None = free; default 0. Given
+            only together with a given twist (thesis 3.1).
+        time: As for :class:`Waypoint`.
+    """
+
+    pose: pin.SE3
+    twist: np.ndarray | None = dataclasses.field(default_factory=lambda: np.zeros(6))
+    accel: np.ndarray | None = dataclasses.field(default_factory=lambda: np.zeros(6))
+    time: float | None = None
+
+
+@dataclass(frozen=True)
+class Duration:
+    """The motion's total duration: given (``value``), free, or free within bounds."""
+
+    value: float | None = None
+    minimum: float | None = None
+    maximum: float | None = None
+
+    @classmethod
+    def given(cls, value: float) -> 'Duration':
+        return cls(value=value)
+
+    @classmethod
+    def free(cls) -> 'Duration':
+        return cls()
+
+    @classmethod
+    def bounded(cls, minimum: float, maximum: float) -> 'Duration':
+        return cls(minimum=minimum, maximum=maximum)
+
+
+@dataclass(frozen=True)
+class SolverOptions:
+    """Discretization and solver settings.
+
+    Attributes:
+        interior_control_points: k, free control points per sector and joint.
+        quadrature_points: Gauss–Legendre points per sector.
+        time_budget_s: Wall-clock limit of one plan.
+        smoothing_w: ε of the smooth max(·, 0) in the energy-loss integrands [W].
+        starts: Number of initial guesses tried while the budget lasts (the cost landscape
+            has several basins); the best feasible result wins.
+    """
+
+    interior_control_points: int = DEFAULT_INTERIOR_CONTROL_POINTS
+    quadrature_points: int = DEFAULT_POINTS
+    time_budget_s: float = 10.0
+    smoothing_w: float = 0.05
+    starts: int = 1
+
+    def __post_init__(self):
+        if not 1 <= self.interior_control_points <= 64:
+            raise InvalidRequestError('options.interior_control_points', 'must be in 1..64')
+        if not 2 <= self.quadrature_points <= 200:
+            raise InvalidRequestError('options.quadrature_points', 'must be in 2..200')
+        if not (np.isfinite(self.time_budget_s) and self.time_budget_s > 0):
+            raise InvalidRequestError('options.time_budget_s', 'must be > 0')
+        if not (np.isfinite(self.smoothing_w) and self.smoothing_w > 0):
+            raise InvalidRequestError('options.smoothing_w', 'must be > 0')
+        if self.starts < 1:
+            raise InvalidRequestError('options.starts', 'must be >= 1')
+
+
+@dataclass(frozen=True)
+class TrajectoryProblem:
+    """A validated energy-optimal point-to-point problem in joint space.
+
+    Construction checks every field and raises InvalidRequestError naming the field.
+    ``robot`` already carries the payload (``Robot.with_payload``).
+    """
+
+    robot: Robot
+    waypoints: tuple[Waypoint, ...]
+    objective: Objective = Objective.EFFORT
+    duration: Duration = Duration.free()
+    options: SolverOptions = SolverOptions()
+
+    def __post_init__(self):
+        object.__setattr__(self, 'waypoints', tuple(_validate_waypoints(self.robot,
+                                                                         self.waypoints)))
+        _validate_duration(self.duration, self.waypoints)
+        if not isinstance(self.objective, Objective):
+            raise InvalidRequestError('objective', f'unknown objective {self.objective!r}')
+
+    @property
+    def n_sectors(self) -> int:
+        return len(self.waypoints) - 1
+
+    @cached_property
+    def spline(self) -> SectorSpline:
+        return SectorSpline(self.options.interior_control_points)
+
+    @cached_property
+    def layout(self) -> 'DecisionLayout':
+        return DecisionLayout(self)
+
+    def with_duration(self, duration: Duration) -> 'TrajectoryProblem':
+        return dataclasses.replace(self, duration=duration)
+
+
+def _vector(value, dof: int, field: str) -> np.ndarray:
+    try:
+        array = np.broadcast_to(np.asarray(value, dtype=float), (dof,)).copy()
+    except (TypeError, ValueError):
+        raise InvalidRequestError(field, f'must be {dof} numbers') from None
+    if not np.all(np.isfinite(array)):
+        raise InvalidRequestError(field, 'contains NaN or inf')
+    return array
+
+
+def _validate_waypoints(robot: Robot, waypoints) -> list[Waypoint]:
+    waypoints = list(waypoints)
+    if len(waypoints) < 2:
+        raise InvalidRequestError('waypoints', f'needs at least 2, got {len(waypoints)}')
+    limits, dof = robot.limits, robot.dof
+    out = []
+    for w, wp in enumerate(waypoints):
+        name = f'waypoints[{w}]'
+        if not isinstance(wp, Waypoint):
+            raise InvalidRequestError(name, 'must be a joint-space Waypoint (resolve task-space '
+                                            'waypoints first)')
+        interior = 0 < w < len(waypoints) - 1
+        if wp.position is None:
+            if not interior:
+                raise InvalidRequestError(f'{name}.position',
+                                          'the first and last positions must be given')
+            position = None
+        else:
+            position = robot.check_configuration(wp.position, f'{name}.position')
+        guess = None
+        if wp.position_guess is not None:
+            guess = robot.check_configuration(wp.position_guess, f'{name}.position_guess')
+        velocity = acceleration = None
+        if wp.velocity is not None:
+            velocity = _vector(wp.velocity, dof, f'{name}.velocity')
+            j = np.flatnonzero(np.abs(velocity) > limits.velocity)
+            if j.size:
+                raise InvalidRequestError(f'{name}.velocity',
+                                          f'{robot.joint_names[j[0]]} exceeds its velocity limit')
+        if wp.acceleration is not None:
+            acceleration = _vector(wp.acceleration, dof, f'{name}.acceleration')
+            j = np.flatnonzero(np.abs(acceleration) > limits.acceleration)
+            if j.size:
+                raise InvalidRequestError(
+                    f'{name}.acceleration',
+                    f'{robot.joint_names[j[0]]} exceeds its acceleration limit')
+        time = wp.time
+        if time is not None:
+            if not interior:
+                raise InvalidRequestError(
+                    f'{name}.time', 'only interior waypoints take a passing time; the first '
+                                    'passes at 0 and the last at the duration')
+            if not np.isfinite(time) or time <= 0:
+                raise InvalidRequestError(f'{name}.time', f'must be finite and > 0, got {time}')
+            time = float(time)
+        out.append(Waypoint(position, velocity, acceleration, time, guess))
+    times = [wp.time for wp in out if wp.time is not None]
+    if any(b <= a for a, b in zip(times, times[1:])):
+        raise InvalidRequestError('waypoints', 'given passing times must increase')
+    return out
+
+
+def _validate_duration(duration: Duration, waypoints) -> None:
+    last_given = max((wp.time for wp in waypoints if wp.time is not None), default=0.0)
+    for field in ('value', 'minimum', 'maximum'):
+        value = getattr(duration, field)
+        if value is not None and (not np.isfinite(value) or value <= 0):
+            raise InvalidRequestError(f'duration.{field}', f'must be finite and > 0, got {value}')
+    if duration.value is not None:
+        if duration.minimum is not None or duration.maximum is not None:
+            raise InvalidRequestError('duration', 'a given duration takes no bounds')
+        if duration.value <= last_given:
+            raise InvalidRequestError('duration.value', 'must exceed every given passing time')
+    if duration.minimum is not None and duration.maximum is not None and \
+            duration.minimum > duration.maximum:
+        raise InvalidRequestError('duration.minimum', 'must not exceed duration.maximum')
+    if duration.maximum is not None and duration.maximum <= last_given:
+        raise InvalidRequestError('duration.maximum', 'must exceed every given passing time')
+
+
+def resolve_task_space(robot: Robot, waypoints) -> list[Waypoint]:
+    """Joint-space waypoints for a mix of :class:`Waypoint` and :class:`TaskSpaceWaypoint`.
+
+    Each task-space pose goes through inverse kinematics seeded from the neighbouring
+    waypoint (the previous one once resolved, else the next joint-space one), so that
+    consecutive waypoints stay on one IK branch; then q̇ = J⁻¹ V and q̈ = J⁻¹ (V̇ − J̇ q̇)
+    (thesis 3.1).
+
+    Raises:
+        InfeasibleError: an unreachable pose.
+        InvalidRequestError: a given acceleration with a free twist.
+    """
+    waypoints = list(waypoints)
+    if not waypoints:
+        return []
+    joint = [wp.position if isinstance(wp, Waypoint) else None for wp in waypoints]
+    fallback = next((q for q in joint if q is not None), None)
+    mid = (robot.limits.position_min + robot.limits.position_max) / 2.0
+    out = []
+    for w, wp in enumerate(waypoints):
+        name = f'waypoints[{w}]'
+        if isinstance(wp, Waypoint):
+            out.append(wp)
+            continue
+        if wp.accel is not None and wp.twist is None:
+            raise InvalidRequestError(f'{name}.accel',
+                                      'a given acceleration needs a given twist (thesis 3.1)')
+        previous = out[-1].position if out and out[-1].position is not None else None
+        following = next((q for q in joint[w + 1:] if q is not None), None)
+        seed = next((q for q in (previous, following, fallback) if q is not None), mid)
+        q = ik.solve_ik(robot, wp.pose, np.asarray(seed, dtype=float), field=f'{name}.pose')
+        qd = None if wp.twist is None else ik.joint_velocity(robot, q, np.asarray(wp.twist),
+                                                             field=f'{name}.twist')
+        qdd = None
+        if wp.accel is not None:
+            qdd = ik.joint_acceleration(robot, q, qd, np.asarray(wp.accel),
+                                        field=f'{name}.accel')
+        out.append(Waypoint(q, qd, qdd, wp.time))
+    return out
+
+
+def rest_to_rest_time(robot: Robot, q0: np.ndarray, q1: np.ndarray) -> float:
+    """Lower bound on the duration of a rest-to-rest move under the velocity and
+    acceleration limits: per joint, the bang-bang profile's time
+    max(2√(Δq/a), Δq/v + v/a) where the velocity limit is reached."""
+    dq = np.abs(q1 - q0)
+    v, a = robot.limits.velocity, robot.limits.acceleration
+    per_joint = np.where(dq * a <= v * v, 2.0 * np.sqrt(dq / a), dq / v + v / a)
+    return float(per_joint.max())
+
+
+class DecisionLayout:
+    """Where each condition lives in the decision vector x, and the map from x to each
+    sector's reduced coordinates (``spline``) y_s = (vec z_s, T_s) with its Jacobian.
+    """
+
+    def __init__(self, problem: TrajectoryProblem):
+        self.problem = problem
+        dof, k = problem.robot.dof, problem.options.interior_control_points
+        self.dof = dof
+        self.n_interior = k
+        self.n_reduced = k + 2 * BOUNDARY_ROWS
+        waypoints = problem.waypoints
+        n_sectors = problem.n_sectors
+        index = 0
+
+        def take(size):
+            nonlocal index
+            block = slice(index, index + size)
+            index += size
+            return block
+
+        self.interior = [take(k * dof) for _ in range(n_sectors)]
+        self.position = [take(dof) if wp.position is None else None for wp in waypoints]
+        self.velocity = [take(dof) if wp.velocity is None else None for wp in waypoints]
+        self.acceleration = [take(dof) if wp.acceleration is None else None for wp in waypoints]
+
+        # Passing times: t_0 = 0, interior ones as given, the last = the given duration.
+        times = [0.0] + [wp.time for wp in waypoints[1:-1]] + [problem.duration.value]
+        self.given_times = times
+        self.fixed_duration = [
+            times[s + 1] - times[s] if times[s] is not None and times[s + 1] is not None
+            else None for s in range(n_sectors)]
+        self.duration = [take(1).start if fixed is None else None
+                         for fixed in self.fixed_duration]
+        self.size = index
+
+        # Runs of free durations between two given times: Σ T_s = t_b − t_a.
+        self.time_equalities = []          # (sector indices, required sum)
+        run_start = 0
+        for w in range(1, len(waypoints)):
+            if times[w] is not None:
+                sectors = list(range(run_start, w))
+                if len(sectors) > 1:
+                    self.time_equalities.append((sectors, times[w] - times[run_start]))
+                run_start = w
+
+    # --- the map x → y_s ------------------------------------------------------------
+
+    def sector_duration(self, x: np.ndarray, s: int) -> float:
+        i = self.duration[s]
+        return float(x[i]) if i is not None else self.fixed_duration[s]
+
+    def durations(self, x: np.ndarray) -> np.ndarray:
+        return np.array([self.sector_duration(x, s) for s in range(self.problem.n_sectors)])
+
+    def condition(self, x: np.ndarray, w: int, which: str) -> np.ndarray:
+        """q, q̇ or q̈ (``which`` = 'position' | 'velocity' | 'acceleration') of waypoint w."""
+        block = getattr(self, which)[w]
+        if block is not None:
+            return x[block]
+        return getattr(self.problem.waypoints[w], which)
+
+    def sector_state(self, x: np.ndarray, s: int) -> tuple[np.ndarray, float, np.ndarray]:
+        """z_s (m, dof), T_s, and ∂y_s/∂x of shape (m·dof + 1, len(x)), where
+        y_s = (vec z_s row-major, T_s)."""
+        dof, m, b = self.dof, self.n_reduced, BOUNDARY_ROWS
+        T = self.sector_duration(x, s)
+        z = np.empty((m, dof))
+        jac = np.zeros((m * dof + 1, self.size))
+        t_col = self.duration[s]
+        if t_col is not None:
+            jac[-1, t_col] = 1.0
+        eye = np.arange(dof)
+        # Rows of each end: (row of q, row of T q̇, row of T² q̈) and its waypoint.
+        for w, (r_q, r_v, r_a) in ((s, (0, 1, 2)), (s + 1, (m - 1, m - 2, m - 3))):
+            q = self.condition(x, w, 'position')
+            qd = self.condition(x, w, 'velocity')
+            qdd = self.condition(x, w, 'acceleration')
+            z[r_q], z[r_v], z[r_a] = q, T * qd, T * T * qdd
+            for row, block, scale in ((r_q, self.position[w], 1.0),
+                                      (r_v, self.velocity[w], T),
+                                      (r_a, self.acceleration[w], T * T)):
+                if block is not None:
+                    jac[row * dof + eye, block.start + eye] = scale
+            if t_col is not None:
+                jac[r_v * dof + eye, t_col] = qd
+                jac[r_a * dof + eye, t_col] = 2.0 * T * qdd
+        interior = self.interior[s]
+        z[b:m - b] = x[interior].reshape(self.n_interior, dof)
+        jac[b * dof:(m - b) * dof, interior] = np.eye(self.n_interior * dof)
+        return z, T, jac
+
+    # --- initial guess and bounds ------------------------------------------------------
+
+    def initial_guess(self) -> np.ndarray:
+        """A smooth start: positions of free waypoints between their neighbours, sector
+        durations in proportion to rest-to-rest minimum times (twice those where the
+        total is free), velocities by finite differences, zero accelerations, interior
+        control points evenly between the boundary ones."""
+        problem, robot = self.problem, self.problem.robot
+        waypoints = problem.waypoints
+        x = np.zeros(self.size)
+        positions = _guess_positions(waypoints)
+        for w, block in enumerate(self.position):
+            if block is not None:
+                x[block] = positions[w]
+        estimate = np.array([max(rest_to_rest_time(robot, positions[s], positions[s + 1]), 0.1)
+                             for s in range(problem.n_sectors)])
+        durations = self._guess_durations(estimate)
+        for s, i in enumerate(self.duration):
+            if i is not None:
+                x[i] = durations[s]
+        for w, block in enumerate(self.velocity):
+            if block is not None:
+                lo, hi = max(w - 1, 0), min(w + 1, len(waypoints) - 1)
+                span = durations[lo:hi].sum()
+                qd = (positions[hi] - positions[lo]) / span
+                x[block] = np.clip(qd, -0.5 * robot.limits.velocity, 0.5 * robot.limits.velocity)
+        for s, block in enumerate(self.interior):
+            z, _, _ = self.sector_state(x, s)
+            x[block] = problem.spline.initial_interior(z[:BOUNDARY_ROWS],
+                                                       z[-BOUNDARY_ROWS:]).ravel()
+        return x
+
+    def _guess_durations(self, estimate: np.ndarray) -> np.ndarray:
+        problem = self.problem
+        durations = np.where([d is None for d in self.fixed_duration], 2.0 * estimate,
+                             [d or 0.0 for d in self.fixed_duration])
+        for sectors, total in self.time_equalities:
+            durations[sectors] = total * estimate[sectors] / estimate[sectors].sum()
+        trailing = self._trailing_sectors()
+        if trailing:
+            lo, hi = problem.duration.minimum, problem.duration.maximum
+            fixed_part = durations.sum() - durations[trailing].sum()
+            total = durations.sum()
+            target = np.clip(total, lo if lo is not None else 0.0,
+                             hi if hi is not None else np.inf)
+            if target != total and target > fixed_part:
+                durations[trailing] *= (target - fixed_part) / durations[trailing].sum()
+        return durations
+
+    def _trailing_sectors(self) -> list[int]:
+        """Free sectors after the last given passing time (only when the duration is not
+        given)."""
+        if self.given_times[-1] is not None:
+            return []
+        last = max(w for w, t in enumerate(self.given_times) if t is not None)
+        return list(range(last, self.problem.n_sectors))
+
+    def bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        """Box bounds on x: joint limits for positions and control points (the position
+        hull constraints make them exact), velocity and acceleration limits for free
+        waypoint derivatives, [MIN, MAX]_SECTOR_DURATION_S for free durations."""
+        limits = self.problem.robot.limits
+        lower, upper = np.full(self.size, -np.inf), np.full(self.size, np.inf)
+        for block in self.interior:
+            lower[block] = np.tile(limits.position_min, self.n_interior)
+            upper[block] = np.tile(limits.position_max, self.n_interior)
+        for blocks, lo, hi in ((self.position, limits.position_min, limits.position_max),
+                               (self.velocity, -limits.velocity, limits.velocity),
+                               (self.acceleration, -limits.acceleration, limits.acceleration)):
+            for block in blocks:
+                if block is not None:
+                    lower[block], upper[block] = lo, hi
+        for i in self.duration:
+            if i is not None:
+                lower[i], upper[i] = MIN_SECTOR_DURATION_S, MAX_SECTOR_DURATION_S
+        return lower, upper
+
+    def duration_constraints(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Linear time constraints: equalities A_eq x = b_eq (given passing times) and
+        inequalities A_in x ≤ b_in (bounds on a free total duration)."""
+        a_eq, b_eq = [], []
+        for sectors, total in self.time_equalities:
+            row = np.zeros(self.size)
+            row[[self.duration[s] for s in sectors]] = 1.0
+            a_eq.append(row)
+            b_eq.append(total)
+        a_in, b_in = [], []
+        trailing = self._trailing_sectors()
+        if trailing:
+            fixed = sum(d for d in self.fixed_duration if d is not None)
+            free_eq = sum(total for _, total in self.time_equalities)
+            row = np.zeros(self.size)
+            row[[self.duration[s] for s in trailing]] = 1.0
+            constant = fixed + free_eq        # time of the last given waypoint
+            if self.problem.duration.maximum is not None:
+                a_in.append(row)
+                b_in.append(self.problem.duration.maximum - constant)
+            if self.problem.duration.minimum is not None:
+                a_in.append(-row)
+                b_in.append(constant - self.problem.duration.minimum)
+        return (np.array(a_eq).reshape(-1, self.size), np.array(b_eq),
+                np.array(a_in).reshape(-1, self.size), np.array(b_in))
+
+
+def _guess_positions(waypoints) -> list[np.ndarray]:
+    """Given positions, and free ones from their guess or between the nearest given ones."""
+    given = [w for w, wp in enumerate(waypoints) if wp.position is not None]
+    out = []
+    for w, wp in enumerate(waypoints):
+        if wp.position is not None:
+            out.append(wp.position)
+        elif wp.position_guess is not None:
+            out.append(wp.position_guess)
+        else:
+            before = max(g for g in given if g < w)
+            after = min(g for g in given if g > w)
+            alpha = (w - before) / (after - before)
+            out.append((1 - alpha) * waypoints[before].position +
+                       alpha * waypoints[after].position)
+    return out
+

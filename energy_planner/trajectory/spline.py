@@ -1,0 +1,155 @@
+"""Clamped B-splines of order 4 on the normalized time domain s = t/T ∈ [0, 1] (thesis 3.2).
+
+One sector of a trajectory (between two waypoints) is, per joint,
+
+    q(t) = q̃(t/T),   q̃(s) = Σ_i c_i B̃_i,p(s),   p = 4 (cubic, C² continuous),     (3.2.15)
+
+on the clamped uniform knot vector of eq. 3.2.10. By eq. 3.2.17 the time derivatives are
+
+    q̇(t) = q̃'(s) / T,   q̈(t) = q̃''(s) / T²,   q⃛(t) = q̃'''(s) / T³.
+
+The first and last three control points follow from the boundary conditions (eq. 3.2.12);
+in normalized time they are fixed by (q(0), T q̇(0), T² q̈(0)) and (q(1), T q̇(1), T² q̈(1)).
+We therefore describe a sector by its *reduced coordinates* (per joint, m rows)
+
+    z = [q₀, T q̇₀, T² q̈₀, p₁ … p_k, T² q̈₁, T q̇₁, q₁],
+
+where p₁ … p_k are the free interior control points (c₄ … c_{m−3}), and c = Z z with a
+constant m × m matrix Z (the boundary blocks of eq. 3.2.12, solved exactly rather than
+from the closed form, so any knot vector works). Everything the optimizer needs is then
+linear in z with constant, precomputed matrices (thesis 3.2.2: "we do not need to
+calculate partial derivatives with respect to control points every optimization step"):
+
+    q̃^(r)(s_k) = (N_r(s_k) D_r Z) z,     r = 0 … 3,
+
+where N_r are the basis functions of order p − r and D_r the derivative control-point
+maps of eqs. 3.2.8 and 3.2.11. D_r Z z are the control points of q̃^(r), which bound it by
+the convex-hull property (eq. 3.2.9).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import cached_property
+
+import numpy as np
+
+ORDER = 4            # p: cubic B-splines, so that q̈ is continuous (thesis 3.5)
+BOUNDARY_ROWS = 3    # reduced coordinates fixed by each end's (q, q̇, q̈)
+
+
+def clamped_knots(n_control: int, order: int = ORDER) -> np.ndarray:
+    """Clamped uniform knots on [0, 1] (eq. 3.2.10), shape (n_control + order,)."""
+    if n_control < order:
+        raise ValueError(f'a clamped B-spline of order {order} needs >= {order} control points')
+    interior = np.linspace(0.0, 1.0, n_control - order + 2)[1:-1]
+    return np.concatenate([np.zeros(order), interior, np.ones(order)])
+
+
+def basis_matrix(knots: np.ndarray, order: int, s: np.ndarray) -> np.ndarray:
+    """Values B_i,order(s) of all basis functions, shape (len(s), len(knots) − order).
+
+    Cox–de Boor recursion (eq. 3.2.6). The last knot span is closed, so s = 1 is inside.
+    """
+    s = np.atleast_1d(np.asarray(s, dtype=float))
+    n_basis = len(knots) - order
+    last = np.flatnonzero(knots < knots[-1])[-1]       # the last non-empty span
+    # Order 1: indicator of the knot span [u_i, u_{i+1}).
+    values = np.zeros((len(s), len(knots) - 1))
+    span = np.clip(np.searchsorted(knots, s, side='right') - 1, 0, last)
+    values[np.arange(len(s)), span] = 1.0
+    for p in range(2, order + 1):
+        nxt = np.zeros((len(s), len(knots) - p))
+        for i in range(len(knots) - p):
+            left = knots[i + p - 1] - knots[i]
+            right = knots[i + p] - knots[i + 1]
+            if left > 0:
+                nxt[:, i] += (s - knots[i]) / left * values[:, i]
+            if right > 0:
+                nxt[:, i] += (knots[i + p] - s) / right * values[:, i + 1]
+        values = nxt
+    return values[:, :n_basis]
+
+
+def derivative_matrix(knots: np.ndarray, order: int) -> np.ndarray:
+    """Map from control points of a spline of ``order`` to those of its derivative
+    (eq. 3.2.11), shape (m − 1, m), on the knots ``knots[1:-1]``."""
+    m = len(knots) - order
+    d = np.zeros((m - 1, m))
+    for j in range(m - 1):
+        scale = (order - 1) / (knots[j + order] - knots[j + 1])
+        d[j, j], d[j, j + 1] = -scale, scale
+    return d
+
+
+@dataclass(frozen=True)
+class SectorSpline:
+    """The B-spline of one sector with ``n_interior`` free control points per joint.
+
+    Attributes:
+        n_interior: k, the number of free control points; m = k + 6 control points.
+    """
+
+    n_interior: int
+
+    def __post_init__(self):
+        if self.n_interior < 0:
+            raise ValueError('n_interior must be >= 0')
+
+    @property
+    def n_control(self) -> int:
+        """m, the number of control points (= the number of reduced coordinates)."""
+        return self.n_interior + 2 * BOUNDARY_ROWS
+
+    @cached_property
+    def knots(self) -> np.ndarray:
+        return clamped_knots(self.n_control)
+
+    @cached_property
+    def derivative_maps(self) -> tuple[np.ndarray, ...]:
+        """D_r for r = 0 … 3: control points → control points of the r-th derivative,
+        shapes (m − r, m)."""
+        maps = [np.eye(self.n_control)]
+        knots = self.knots
+        for r in range(1, ORDER):
+            maps.append(derivative_matrix(knots, ORDER - r + 1) @ maps[-1])
+            knots = knots[1:-1]
+        return tuple(maps)
+
+    @cached_property
+    def reduced_to_control(self) -> np.ndarray:
+        """Z, shape (m, m): control points c = Z z from the reduced coordinates z."""
+        m, b = self.n_control, BOUNDARY_ROWS
+        # Rows of the boundary system: q̃(0), q̃'(0), q̃''(0) in terms of c_1..c_3, and the
+        # same at s = 1 in terms of c_{m-2}..c_m (the other basis functions vanish there).
+        start = np.array([self._derivative_at(r, 0.0)[:b] for r in range(b)])
+        end = np.array([self._derivative_at(r, 1.0)[m - b:] for r in range(b)])
+        z_map = np.zeros((m, m))
+        z_map[:b, :b] = np.linalg.inv(start)
+        # z's last rows are ordered [T² q̈₁, T q̇₁, q₁]: reverse the end system's columns.
+        z_map[m - b:, m - b:] = np.linalg.inv(end)[:, ::-1]
+        z_map[b:m - b, b:m - b] = np.eye(self.n_interior)
+        return z_map
+
+    def _derivative_at(self, r: int, s: float) -> np.ndarray:
+        knots = self.knots[r:len(self.knots) - r] if r else self.knots
+        return (basis_matrix(knots, ORDER - r, np.array([s])) @ self.derivative_maps[r])[0]
+
+    def evaluation_matrix(self, s: np.ndarray, r: int) -> np.ndarray:
+        """A_r = N_r(s) D_r Z, shape (len(s), m): q̃^(r)(s) = A_r z."""
+        knots = self.knots[r:len(self.knots) - r] if r else self.knots
+        return basis_matrix(knots, ORDER - r, s) @ self.derivative_maps[r] @ \
+            self.reduced_to_control
+
+    def hull_matrix(self, r: int) -> np.ndarray:
+        """D_r Z, shape (m − r, m): the control points of q̃^(r), which bound it (3.2.9)."""
+        return self.derivative_maps[r] @ self.reduced_to_control
+
+    def initial_interior(self, z_start: np.ndarray, z_end: np.ndarray) -> np.ndarray:
+        """Interior control points spaced evenly between c₃ and c_{m−2}: a smooth initial
+        guess that honours the boundary rows. Shapes (3, dof) each → (k, dof)."""
+        z = np.zeros((self.n_control, z_start.shape[1]))
+        z[:BOUNDARY_ROWS], z[-BOUNDARY_ROWS:] = z_start, z_end
+        c = self.reduced_to_control @ z
+        inner = c[BOUNDARY_ROWS - 1], c[-BOUNDARY_ROWS]
+        weights = np.linspace(0.0, 1.0, self.n_interior + 2)[1:-1, None]
+        return (1 - weights) * inner[0] + weights * inner[1]
