@@ -33,7 +33,7 @@ import numpy as np
 from energy_planner.trajectory import energy, evaluate
 from energy_planner.trajectory.dynamics import inverse_dynamics_derivatives
 from energy_planner.trajectory.objective import Objective
-from energy_planner.trajectory.problem import TrajectoryProblem
+from energy_planner.trajectory.problem import TrajectoryProblem, rest_to_rest_time
 from energy_planner.trajectory.quadrature import GaussLegendre
 from energy_planner.trajectory.result import PlannedTrajectory, PlanResult, Status
 
@@ -125,6 +125,7 @@ class TrajectoryOptimizer:
         self._pin_data = self.robot.model.createData()
         self._cache_x = None
         self._cache = None
+        self._check_fixed_durations()
         self._build_hull_rows()
         self.a_eq, self.b_eq, self.a_in, self.b_in = self.layout.duration_constraints()
         self._select_variable_hull_rows()
@@ -166,6 +167,22 @@ class TrajectoryOptimizer:
         jac = np.hstack([k, -(power * np.where(power > 0, T ** np.maximum(power - 1, 0),
                                                  0.0))[:, None]])
         return value, jac
+
+    def _check_fixed_durations(self):
+        """A fixed-duration sector from rest to rest cannot be faster than the bang-bang
+        profile of the velocity and acceleration limits."""
+        waypoints = self.problem.waypoints
+        for s, fixed in enumerate(self.layout.fixed_duration):
+            ends = waypoints[s], waypoints[s + 1]
+            at_rest = all(wp.position is not None and wp.velocity is not None and
+                          wp.acceleration is not None and not wp.velocity.any() and
+                          not wp.acceleration.any() for wp in ends)
+            if fixed is not None and at_rest:
+                shortest = rest_to_rest_time(self.robot, ends[0].position, ends[1].position)
+                if fixed < shortest:
+                    raise _Infeasible(
+                        f'sector {s} (waypoints {s}→{s + 1}) lasts {fixed:.4g} s; the velocity '
+                        f'and acceleration limits need at least {shortest:.4g} s')
 
     def _select_variable_hull_rows(self):
         """Keep the hull rows that depend on x. The others are constants (only given

@@ -1,0 +1,317 @@
+"""The one place that knows both the ROS messages and the core's types.
+
+Message → core conversions validate as they go and raise the core's errors with the
+field path of the message (``problem.waypoints[1].positions``); core → message
+conversions never fail.
+"""
+from __future__ import annotations
+
+import contextlib
+import math
+from dataclasses import dataclass
+from typing import Mapping
+
+import numpy as np
+from builtin_interfaces.msg import Duration as DurationMsg
+from energy_planner_msgs.msg import (BaselineReport, ConstraintReport, ErrorCode, Payload as
+                                     PayloadMsg, TrajectoryPlan, Waypoint as WaypointMsg)
+from energy_planner_msgs.msg import TrajectoryProblem as ProblemMsg
+from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+
+from energy_planner.errors import (EnergyPlannerError, InfeasibleError, InvalidRequestError,
+                                   UnknownRobotError)
+from energy_planner.robot import Payload, Robot
+from energy_planner.trajectory import evaluate, ik
+from energy_planner.trajectory.comparison import BaselineComparison
+from energy_planner.trajectory.objective import Objective
+from energy_planner.trajectory.problem import (Duration, SolverOptions, TaskSpaceWaypoint,
+                                               TrajectoryProblem, Waypoint, resolve_task_space)
+from energy_planner.trajectory.result import PlanResult, Status
+
+OBJECTIVES = {
+    ProblemMsg.EFFORT: Objective.EFFORT,
+    ProblemMsg.ENERGY_LOSS: Objective.ENERGY_LOSS,
+    ProblemMsg.ENERGY_LOSS_SHARED_BUS: Objective.ENERGY_LOSS_SHARED_BUS,
+}
+OBJECTIVE_CODES = {objective: code for code, objective in OBJECTIVES.items()}
+
+STATUS_CODES = {
+    Status.SUCCESS: ErrorCode.SUCCESS,
+    Status.INFEASIBLE: ErrorCode.INFEASIBLE,
+    Status.TIMEOUT: ErrorCode.TIMEOUT,
+    Status.NOT_CONVERGED: ErrorCode.NOT_CONVERGED,
+    Status.CANCELED: ErrorCode.CANCELED,
+}
+
+# Above this many output samples a request is refused rather than building a huge message.
+MAX_OUTPUT_SAMPLES = 200_000
+
+
+def error_code(error: Exception) -> int:
+    """The ErrorCode value of a core error (INTERNAL for anything unexpected)."""
+    if isinstance(error, UnknownRobotError):
+        return ErrorCode.UNKNOWN_ROBOT
+    if isinstance(error, InfeasibleError):
+        return ErrorCode.INFEASIBLE
+    if isinstance(error, InvalidRequestError):
+        return ErrorCode.INVALID_REQUEST
+    return ErrorCode.INTERNAL
+
+
+@dataclass(frozen=True)
+class PlanRequest:
+    """A planning request in core terms, with the node-level output settings."""
+
+    problem: TrajectoryProblem
+    sample_period_s: float
+    with_baseline: bool
+
+
+@dataclass(frozen=True)
+class RequestDefaults:
+    """What a zero option in a request stands for (the node's parameters)."""
+
+    options: SolverOptions = SolverOptions()
+    sample_period_s: float = 0.01
+
+
+@contextlib.contextmanager
+def _prefixed(prefix: str):
+    """Re-raise core errors with the message path ``prefix`` in front of their field."""
+    try:
+        yield
+    except EnergyPlannerError as error:
+        if error.field.startswith(prefix):
+            raise
+        raise type(error)(f'{prefix}.{error.field}' if error.field else prefix,
+                          error.reason) from None
+
+
+def plan_request_from_msg(msg: ProblemMsg, robots: Mapping[str, Robot],
+                          defaults: RequestDefaults, prefix: str = 'problem') -> PlanRequest:
+    """Validate a TrajectoryProblem message and build the core problem.
+
+    Raises:
+        UnknownRobotError, InvalidRequestError, InfeasibleError (an unreachable pose),
+        each naming the message field.
+    """
+    with _prefixed(prefix):
+        robot = robots.get(msg.robot_id)
+        if robot is None:
+            raise UnknownRobotError('robot_id', f'{msg.robot_id!r} is not loaded; loaded: '
+                                                f'{sorted(robots)}')
+        if msg.objective not in OBJECTIVES:
+            raise InvalidRequestError('objective', f'unknown objective {msg.objective}')
+        robot = robot.with_payload(payload_from_msg(msg.payload))
+        waypoints = [waypoint_from_msg(wp, robot, f'waypoints[{i}]')
+                     for i, wp in enumerate(msg.waypoints)]
+        waypoints = resolve_task_space(robot, waypoints)
+        options, sample_period = _options_from_msg(msg.options, defaults)
+        problem = TrajectoryProblem(robot, tuple(waypoints), OBJECTIVES[msg.objective],
+                                    duration_from_msg(msg), options)
+        if problem.duration.value is not None and \
+                problem.duration.value / sample_period > MAX_OUTPUT_SAMPLES:
+            raise InvalidRequestError('options.sample_period_s',
+                                      f'gives more than {MAX_OUTPUT_SAMPLES} output samples')
+        return PlanRequest(problem, sample_period, not msg.options.skip_baseline)
+
+
+def payload_from_msg(msg: PayloadMsg) -> Payload | None:
+    inertia = np.array([[msg.ixx, msg.ixy, msg.ixz],
+                        [msg.ixy, msg.iyy, msg.iyz],
+                        [msg.ixz, msg.iyz, msg.izz]])
+    com = [msg.center_of_mass.x, msg.center_of_mass.y, msg.center_of_mass.z]
+    with _prefixed('payload'):
+        payload = Payload(msg.mass, com, inertia)
+    return None if payload.is_empty else payload
+
+
+def payload_to_msg(payload: Payload | None) -> PayloadMsg:
+    msg = PayloadMsg()
+    if payload is not None:
+        msg.mass = float(payload.mass)
+        msg.center_of_mass.x, msg.center_of_mass.y, msg.center_of_mass.z = \
+            map(float, payload.center_of_mass)
+        i = payload.inertia
+        msg.ixx, msg.ixy, msg.ixz = float(i[0, 0]), float(i[0, 1]), float(i[0, 2])
+        msg.iyy, msg.iyz, msg.izz = float(i[1, 1]), float(i[1, 2]), float(i[2, 2])
+    return msg
+
+
+def _joint_values(values, robot: Robot, field: str) -> np.ndarray:
+    values = np.asarray(values, dtype=float)
+    if values.size == 0:
+        return np.zeros(robot.dof)
+    if values.shape != (robot.dof,):
+        raise InvalidRequestError(field, f'has {values.size} values, the robot has '
+                                         f'{robot.dof} joints')
+    return values
+
+
+def waypoint_from_msg(msg: WaypointMsg, robot: Robot, field: str):
+    """A core Waypoint or TaskSpaceWaypoint (resolved later by IK)."""
+    time = float(msg.time_s) if msg.time_given else None
+    if msg.space == WaypointMsg.JOINT_SPACE:
+        positions = np.asarray(msg.positions, dtype=float)
+        if msg.position_free:
+            position, guess = None, (positions if positions.size else None)
+        else:
+            if positions.size == 0:
+                raise InvalidRequestError(f'{field}.positions', 'is empty (a joint-space '
+                                          'waypoint needs its positions unless position_free)')
+            position, guess = positions, None
+        velocity = None if msg.velocity_free else \
+            _joint_values(msg.velocities, robot, f'{field}.velocities')
+        acceleration = None if msg.acceleration_free else \
+            _joint_values(msg.accelerations, robot, f'{field}.accelerations')
+        if guess is not None and guess.shape != (robot.dof,):
+            raise InvalidRequestError(f'{field}.positions', f'has {guess.size} values, the '
+                                                            f'robot has {robot.dof} joints')
+        return Waypoint(position, velocity, acceleration, time, guess)
+    if msg.space == WaypointMsg.TASK_SPACE:
+        if msg.position_free:
+            raise InvalidRequestError(f'{field}.position_free',
+                                      'a task-space waypoint is its pose; it cannot be free')
+        if len(msg.positions) or len(msg.velocities) or len(msg.accelerations):
+            raise InvalidRequestError(f'{field}.positions',
+                                      'joint values given for a task-space waypoint')
+        p, o = msg.pose.position, msg.pose.orientation
+        pose = ik.pose_from_position_quaternion([p.x, p.y, p.z], [o.x, o.y, o.z, o.w],
+                                                field=f'{field}.pose')
+        twist = None if msg.velocity_free else np.array(
+            [msg.twist.linear.x, msg.twist.linear.y, msg.twist.linear.z,
+             msg.twist.angular.x, msg.twist.angular.y, msg.twist.angular.z])
+        accel = None if msg.acceleration_free else np.array(
+            [msg.accel.linear.x, msg.accel.linear.y, msg.accel.linear.z,
+             msg.accel.angular.x, msg.accel.angular.y, msg.accel.angular.z])
+        for name, value in (('twist', twist), ('accel', accel)):
+            if value is not None and not np.all(np.isfinite(value)):
+                raise InvalidRequestError(f'{field}.{name}', 'contains NaN or inf')
+        return TaskSpaceWaypoint(pose, twist, accel, time)
+    raise InvalidRequestError(f'{field}.space', f'unknown space {msg.space}')
+
+
+def duration_from_msg(msg: ProblemMsg) -> Duration:
+    if msg.duration_mode == ProblemMsg.DURATION_GIVEN:
+        return Duration.given(_positive(msg.duration_s, 'duration_s'))
+    if msg.duration_mode == ProblemMsg.DURATION_FREE:
+        return Duration.free()
+    if msg.duration_mode == ProblemMsg.DURATION_BOUNDED:
+        return Duration.bounded(_positive(msg.duration_min_s, 'duration_min_s'),
+                                _positive(msg.duration_max_s, 'duration_max_s'))
+    raise InvalidRequestError('duration_mode', f'unknown duration mode {msg.duration_mode}')
+
+
+def _positive(value: float, field: str) -> float:
+    if not math.isfinite(value) or value <= 0:
+        raise InvalidRequestError(field, f'must be finite and > 0, got {value}')
+    return float(value)
+
+
+def _options_from_msg(msg, defaults: RequestDefaults) -> tuple[SolverOptions, float]:
+    base = defaults.options
+    for field in ('sample_period_s', 'time_budget_s'):
+        value = getattr(msg, field)
+        if not math.isfinite(value) or value < 0:
+            raise InvalidRequestError(f'options.{field}', f'must be finite and >= 0, got {value}')
+    with _prefixed('options'):
+        options = SolverOptions(
+            interior_control_points=msg.interior_control_points or base.interior_control_points,
+            quadrature_points=msg.quadrature_points or base.quadrature_points,
+            time_budget_s=msg.time_budget_s or base.time_budget_s,
+            smoothing_w=base.smoothing_w, starts=base.starts)
+    return options, msg.sample_period_s or defaults.sample_period_s
+
+
+def problem_to_msg(problem: TrajectoryProblem, robot_id: str | None = None) -> ProblemMsg:
+    """A joint-space TrajectoryProblem message of a core problem (for clients and tests)."""
+    msg = ProblemMsg()
+    msg.robot_id = robot_id or problem.robot.robot_id
+    msg.objective = OBJECTIVE_CODES[problem.objective]
+    duration = problem.duration
+    if duration.value is not None:
+        msg.duration_mode, msg.duration_s = ProblemMsg.DURATION_GIVEN, float(duration.value)
+    elif duration.minimum is None and duration.maximum is None:
+        msg.duration_mode = ProblemMsg.DURATION_FREE
+    else:
+        msg.duration_mode = ProblemMsg.DURATION_BOUNDED
+        msg.duration_min_s = float(duration.minimum or 0.0)
+        msg.duration_max_s = float(duration.maximum or 0.0)
+    msg.payload = payload_to_msg(problem.robot.payload)
+    for wp in problem.waypoints:
+        w = WaypointMsg(space=WaypointMsg.JOINT_SPACE)
+        w.position_free = wp.position is None
+        position = wp.position if wp.position is not None else wp.position_guess
+        w.positions = [] if position is None else [float(v) for v in position]
+        w.velocity_free = wp.velocity is None
+        w.velocities = [] if wp.velocity is None else [float(v) for v in wp.velocity]
+        w.acceleration_free = wp.acceleration is None
+        w.accelerations = [] if wp.acceleration is None else [float(v) for v in wp.acceleration]
+        w.time_given = wp.time is not None
+        w.time_s = float(wp.time or 0.0)
+        msg.waypoints.append(w)
+    options = problem.options
+    msg.options.interior_control_points = options.interior_control_points
+    msg.options.quadrature_points = options.quadrature_points
+    msg.options.time_budget_s = float(options.time_budget_s)
+    return msg
+
+
+def duration_msg(seconds: float) -> DurationMsg:
+    nanoseconds = int(round(seconds * 1e9))
+    return DurationMsg(sec=nanoseconds // 1_000_000_000, nanosec=nanoseconds % 1_000_000_000)
+
+
+def joint_trajectory_msg(robot: Robot, samples: evaluate.SampledTrajectory,
+                         tau: np.ndarray) -> JointTrajectory:
+    """JointTrajectory with positions, velocities, accelerations and effort = τ."""
+    msg = JointTrajectory()
+    msg.joint_names = list(robot.joint_names)
+    for k, t in enumerate(samples.t):
+        msg.points.append(JointTrajectoryPoint(
+            positions=samples.q[k].tolist(), velocities=samples.qd[k].tolist(),
+            accelerations=samples.qdd[k].tolist(), effort=tau[k].tolist(),
+            time_from_start=duration_msg(float(t))))
+    return msg
+
+
+def output_times(duration: float, period: float) -> np.ndarray:
+    """Sample times 0, period, 2·period, … and the end, shape (N,)."""
+    times = np.arange(0.0, duration, period)
+    if duration - times[-1] > 1e-9:
+        times = np.append(times, duration)
+    else:
+        times[-1] = duration
+    return times
+
+
+def plan_to_msg(result: PlanResult, sample_period_s: float,
+                comparison: BaselineComparison | None) -> TrajectoryPlan:
+    msg = TrajectoryPlan()
+    msg.objective = OBJECTIVE_CODES[result.objective]
+    msg.solve_time_s = float(result.solve_time_s)
+    msg.iterations = int(result.iterations)
+    msg.termination = result.termination
+    msg.cost = float(result.cost)
+    msg.duration_s = float(result.duration)
+    if result.trajectory is not None:
+        trajectory = result.trajectory
+        samples = trajectory.sample(output_times(trajectory.duration, sample_period_s))
+        tau = evaluate.joint_torques(result.robot, samples.q, samples.qd, samples.qdd)
+        msg.trajectory = joint_trajectory_msg(result.robot, samples, tau)
+        msg.waypoint_times_s = trajectory.waypoint_times.tolist()
+    if result.limits is not None:
+        msg.constraints = ConstraintReport(
+            max_torque_ratio=float(result.limits.torque),
+            max_velocity_ratio=float(result.limits.velocity),
+            max_acceleration_ratio=float(result.limits.acceleration),
+            max_position_ratio=float(result.limits.position),
+            max_boundary_error=float(result.boundary_error))
+    if comparison is not None:
+        msg.baseline = BaselineReport(
+            available=comparison.available, message=comparison.message,
+            time_optimal_duration_s=float(comparison.time_optimal_duration_s),
+            time_optimal_cost=float(comparison.time_optimal_cost),
+            equal_duration_cost=float(comparison.equal_duration_cost),
+            max_torque_ratio=float(comparison.time_optimal_torque_ratio))
+    return msg

@@ -1,0 +1,183 @@
+"""trajectory_service: answers energy-optimal planning requests.
+
+Serves ``plan_trajectory`` both as a service (PlanTrajectory.srv, quick answers) and as an
+action (PlanTrajectory.action: feedback per iteration, cancelable). Requests run side by
+side on a multi-threaded executor; beyond ``max_pending_requests`` they are refused with
+BUSY instead of piling up. A callback never raises: every failure becomes a response
+with success = false, an error code and a message naming the field.
+"""
+from __future__ import annotations
+
+import threading
+import time
+from pathlib import Path
+
+import rclpy
+from energy_planner_msgs.action import PlanTrajectory as PlanTrajectoryAction
+from energy_planner_msgs.msg import ErrorCode, TrajectoryPlan
+from energy_planner_msgs.srv import PlanTrajectory
+from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.action import ActionServer, CancelResponse, GoalResponse
+from rclpy.callback_groups import ReentrantCallbackGroup
+from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
+from rclpy.node import Node
+
+from energy_planner.errors import ConfigError, EnergyPlannerError
+from energy_planner.nodes import conversions
+from energy_planner.resources import robot_config
+from energy_planner.robot import load_robot
+from energy_planner.trajectory import comparison
+from energy_planner.trajectory.optimizer import plan
+from energy_planner.trajectory.problem import SolverOptions
+
+FEEDBACK_PERIOD_S = 0.1
+
+
+class TrajectoryServiceNode(Node):
+    """Plans energy-optimal trajectories for the robots it loads."""
+
+    def __init__(self, **kwargs):
+        super().__init__('trajectory_service', **kwargs)
+        defaults = SolverOptions()
+        self.declare_parameter('robots', ['ur10'], ParameterDescriptor(
+            description='Robots to load: ids of shipped configurations (config/robots/<id>.yaml) '
+                        'or paths to robot YAML files'))
+        self.declare_parameter('interior_control_points', defaults.interior_control_points,
+                               ParameterDescriptor(description='Default free control points '
+                                                               'per sector and joint'))
+        self.declare_parameter('quadrature_points', defaults.quadrature_points,
+                               ParameterDescriptor(description='Default Gauss-Legendre points '
+                                                               'per sector'))
+        self.declare_parameter('time_budget_s', defaults.time_budget_s,
+                               ParameterDescriptor(description='Default wall-clock budget of '
+                                                               'a plan [s]'))
+        self.declare_parameter('starts', defaults.starts, ParameterDescriptor(
+            description='Initial guesses tried per plan while the budget lasts'))
+        self.declare_parameter('sample_period_s', 0.01, ParameterDescriptor(
+            description='Default period of the returned trajectory points [s]'))
+        self.declare_parameter('max_pending_requests', 16, ParameterDescriptor(
+            description='Requests planned or waiting at once; more are refused with BUSY'))
+
+        self.robots = {}
+        for entry in self.get_parameter('robots').value:
+            path = Path(entry) if entry.endswith(('.yaml', '.yml')) else robot_config(entry)
+            robot = load_robot(path)
+            self.robots[robot.robot_id] = robot
+        options = SolverOptions(
+            interior_control_points=self.get_parameter('interior_control_points').value,
+            quadrature_points=self.get_parameter('quadrature_points').value,
+            time_budget_s=self.get_parameter('time_budget_s').value,
+            starts=self.get_parameter('starts').value)
+        self.defaults = conversions.RequestDefaults(
+            options=options, sample_period_s=self.get_parameter('sample_period_s').value)
+        self.max_pending = self.get_parameter('max_pending_requests').value
+        self._pending = 0
+        self._lock = threading.Lock()
+
+        group = ReentrantCallbackGroup()
+        self.create_service(PlanTrajectory, 'plan_trajectory', self._on_service,
+                            callback_group=group)
+        self._action = ActionServer(
+            self, PlanTrajectoryAction, 'plan_trajectory', execute_callback=self._on_goal,
+            goal_callback=lambda goal: GoalResponse.ACCEPT,
+            cancel_callback=lambda goal: CancelResponse.ACCEPT, callback_group=group)
+        self.get_logger().info(f'serving plan_trajectory for robots {sorted(self.robots)}')
+
+    def destroy_node(self):
+        self._action.destroy()
+        return super().destroy_node()
+
+    # --- requests ------------------------------------------------------------------------
+
+    def solve(self, problem_msg, feedback=None, cancel=None):
+        """(success, error code, message, TrajectoryPlan) of one request; never raises."""
+        with self._lock:
+            if self._pending >= self.max_pending:
+                return (False, ErrorCode.BUSY,
+                        f'{self._pending} requests pending (max_pending_requests); retry later',
+                        TrajectoryPlan())
+            self._pending += 1
+        try:
+            request = conversions.plan_request_from_msg(problem_msg, self.robots, self.defaults)
+            result = plan(request.problem, feedback=feedback, cancel=cancel)
+            report = comparison.compare(request.problem, result) \
+                if request.with_baseline and result.trajectory is not None else None
+            code = conversions.STATUS_CODES[result.status]
+            message = result.message if result.success else \
+                f'{result.status.value}: {result.message}'
+            return (result.success, code, message,
+                    conversions.plan_to_msg(result, request.sample_period_s, report))
+        except EnergyPlannerError as error:
+            return False, conversions.error_code(error), str(error), TrajectoryPlan()
+        except Exception as error:  # a bug must not take the node down
+            self.get_logger().error(f'plan_trajectory failed: {error!r}')
+            return False, ErrorCode.INTERNAL, f'internal error: {error!r}', TrajectoryPlan()
+        finally:
+            with self._lock:
+                self._pending -= 1
+
+    def _log(self, kind, success, code, message, plan_msg):
+        if success:
+            self.get_logger().info(
+                f'{kind}: cost {plan_msg.cost:.6g}, duration {plan_msg.duration_s:.4g} s, '
+                f'{plan_msg.solve_time_s * 1e3:.1f} ms')
+        else:
+            self.get_logger().warning(f'{kind}: error {code}: {message}')
+
+    def _on_service(self, request, response):
+        success, code, message, plan_msg = self.solve(request.problem)
+        self._log('service', success, code, message, plan_msg)
+        response.success, response.message, response.plan = success, message, plan_msg
+        response.error_code = ErrorCode(value=code)
+        return response
+
+    def _on_goal(self, goal_handle):
+        last = [0.0]
+
+        def feedback(progress):
+            now = time.monotonic()
+            if now - last[0] >= FEEDBACK_PERIOD_S:
+                last[0] = now
+                goal_handle.publish_feedback(PlanTrajectoryAction.Feedback(
+                    iteration=progress.iteration, cost=float(progress.cost),
+                    max_violation=float(progress.max_violation),
+                    elapsed_s=float(progress.elapsed_s)))
+
+        success, code, message, plan_msg = self.solve(
+            goal_handle.request.problem, feedback=feedback,
+            cancel=lambda: goal_handle.is_cancel_requested)
+        self._log('action', success, code, message, plan_msg)
+        result = PlanTrajectoryAction.Result(success=success, message=message, plan=plan_msg,
+                                             error_code=ErrorCode(value=code))
+        if goal_handle.is_cancel_requested:
+            result.success = False
+            result.error_code = ErrorCode(value=ErrorCode.CANCELED)
+            goal_handle.canceled()
+        elif success:
+            goal_handle.succeed()
+        else:
+            goal_handle.abort()
+        return result
+
+
+def main(args=None):
+    rclpy.init(args=args)
+    node = None
+    try:
+        node = TrajectoryServiceNode()
+        executor = MultiThreadedExecutor()
+        executor.add_node(node)
+        executor.spin()
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except ConfigError as error:
+        rclpy.logging.get_logger('trajectory_service').fatal(f'bad configuration: {error}')
+        raise SystemExit(1) from None
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+
+
+if __name__ == '__main__':
+    main()
