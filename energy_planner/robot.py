@@ -84,8 +84,17 @@ class Payload:
     inertia: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros((3, 3)))
 
     def __post_init__(self):
-        com = np.asarray(self.center_of_mass, dtype=float)
-        inertia = np.asarray(self.inertia, dtype=float)
+        try:
+            mass = float(self.mass)
+        except (TypeError, ValueError):
+            raise InvalidRequestError('payload.mass', 'must be a number') from None
+        try:
+            com = np.asarray(self.center_of_mass, dtype=float)
+            inertia = np.asarray(self.inertia, dtype=float)
+        except (TypeError, ValueError):
+            raise InvalidRequestError('payload', 'center_of_mass and inertia must be numbers') \
+                from None
+        object.__setattr__(self, 'mass', mass)
         if inertia.shape == (3,):
             inertia = np.diag(inertia)
         object.__setattr__(self, 'center_of_mass', com)
@@ -251,10 +260,12 @@ def robot_from_parameters(urdf_path: str | Path, limits: Mapping, motors: Mappin
     try:
         model = pin.buildModelFromXML(urdf_text)
     except (RuntimeError, ValueError) as error:
-        raise ConfigError(f'{urdf_path}', f'not a valid URDF: {error}') from None
+        raise ConfigError(f'{source}: urdf', f'{urdf_path} is not a valid URDF: {error}') \
+            from None
     names = tuple(model.names[1:])
     if model.nq != model.nv or model.nq != len(names):
-        raise ConfigError(f'{urdf_path}', 'only revolute and prismatic joints are supported')
+        raise ConfigError(f'{source}: urdf', f'{urdf_path}: only revolute and prismatic joints '
+                                             'are supported')
     if joints is not None:
         joints = tuple(str(name) for name in joints)
         if joints != names:

@@ -528,9 +528,6 @@ def test_broken_urdf(config_files, tmp_path):
     assert_names(error, urdf, 'not a valid URDF')
 
 
-@pytest.mark.xfail(strict=True, reason='robot.py: a malformed URDF is reported as '
-                   '"<urdf path>: ..." only, without the YAML file and its `urdf` key '
-                   '(ConfigError documents field = "<file>: <key>")')
 def test_broken_urdf_names_the_yaml_key(config_files, tmp_path):
     path = config_files()
     (tmp_path / 'ur10.urdf').write_text('<robot name="x"><link name="a">')

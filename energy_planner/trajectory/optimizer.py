@@ -33,7 +33,8 @@ import numpy as np
 from energy_planner.trajectory import energy, evaluate
 from energy_planner.trajectory.dynamics import inverse_dynamics_derivatives
 from energy_planner.trajectory.objective import Objective
-from energy_planner.trajectory.problem import TrajectoryProblem, rest_to_rest_time
+from energy_planner.trajectory.problem import (MAX_SECTOR_DURATION_S, MIN_SECTOR_DURATION_S,
+                                               TrajectoryProblem, rest_to_rest_time)
 from energy_planner.trajectory.quadrature import GaussLegendre
 from energy_planner.trajectory.result import PlannedTrajectory, PlanResult, Status
 
@@ -46,8 +47,12 @@ CONSTRAINT_TOLERANCE = 1e-7
 # Rounds of torque-point refinement after the first solve.
 REFINEMENT_ROUNDS = 4
 REFINEMENT_POINTS = 6
-# Rows whose ratio exceeds 1 − this at the start of a solve enter the working set.
+# Rows whose ratio exceeds 1 − this at the start of a solve enter the working set: torque
+# and position rows near their limit; velocity and acceleration hull rows of the sign the
+# motion has (the optimum often pushes them to their limits, far from where the initial
+# guess has them).
 WORKING_MARGIN = 0.3
+WORKING_MARGIN_HULL = 1.0
 # A point counts as feasible when no row is violated by more than this.
 FEASIBILITY_TOLERANCE = 1e-6
 FTOL_REL = 1e-9
@@ -74,6 +79,21 @@ class _Evaluation:
     gradient: np.ndarray
     inequality: np.ndarray
     inequality_jacobian: np.ndarray
+
+
+def _torque_jacobian(dyn, basis, qd, qdd, T, n, joint) -> np.ndarray:
+    """∂τ_joint/∂y_s at points ``n`` (one row per (n, joint) pair), y_s = (vec z_s, T_s):
+
+        ∂τ_i/∂z[m, j] = (∂τ/∂q A₀ + ∂τ/∂q̇ A₁/T + M A₂/T²)[n, i, m, j]
+        ∂τ_i/∂T       = −(∂τ/∂q̇ q̇ + 2 M q̈)_i / T
+    """
+    a0, a1, a2 = basis
+    d_tau_dz = (np.einsum('rj,rm->rmj', dyn.dtau_dq[n, joint], a0[n]) +
+                np.einsum('rj,rm->rmj', dyn.dtau_dqd[n, joint], a1[n] / T) +
+                np.einsum('rj,rm->rmj', dyn.mass[n, joint], a2[n] / T ** 2))
+    d_tau_dT = -(np.einsum('rj,rj->r', dyn.dtau_dqd[n, joint], qd[n]) +
+                 2.0 * np.einsum('rj,rj->r', dyn.mass[n, joint], qdd[n])) / T
+    return np.hstack([d_tau_dz.reshape(len(n), -1), d_tau_dT[:, None]])
 
 
 class _SectorPoints:
@@ -143,9 +163,13 @@ class TrajectoryOptimizer:
         eye = np.eye(dof)
         half_range = (limits.position_max - limits.position_min) / 2.0
         blocks, offsets, powers = [], [], []
+        refinement = self.problem.options.hull_refinement
         for r, scale, power in ((0, half_range, 0), (1, limits.velocity, 1),
                                 (2, limits.acceleration, 2)):
-            hull = np.kron(spline.hull_matrix(r), eye) / np.tile(scale, len(spline.hull_matrix(r)))[:, None]
+            # q̃'' is piecewise linear: its control points are its values at the knots, so
+            # its hull is exact already.
+            control = spline.hull_matrix(r, refinement if r < 2 else 1)
+            hull = np.kron(control, eye) / np.tile(scale, len(control))[:, None]
             n_rows = hull.shape[0]
             if r == 0:
                 upper = -np.tile(limits.position_max / half_range, n_rows // dof)
@@ -270,14 +294,7 @@ class TrajectoryOptimizer:
                 point = working // dof % len(idx)
                 joint = working % dof
                 sign = np.where(working < len(ratio), 1.0, -1.0)[:, None]
-                n = idx[point]
-                # ∂τ_i/∂z[m, j] = (∂τ/∂q A0 + ∂τ/∂q̇ A1/T + M A2/T²)[n, i, m, j]
-                d_tau_dz = (np.einsum('rj,rm->rmj', dyn.dtau_dq[n, joint], a0[n]) +
-                            np.einsum('rj,rm->rmj', dyn.dtau_dqd[n, joint], a1[n] / T) +
-                            np.einsum('rj,rm->rmj', dyn.mass[n, joint], a2[n] / T ** 2))
-                d_tau_dT = -(np.einsum('rj,rj->r', dyn.dtau_dqd[n, joint], qd[n]) +
-                             2.0 * np.einsum('rj,rj->r', dyn.mass[n, joint], qdd[n])) / T
-                jac = np.hstack([d_tau_dz.reshape(len(working), -1), d_tau_dT[:, None]])
+                jac = _torque_jacobian(dyn, points.basis, qd, qdd, T, idx[point], joint)
                 jacobians.append(sign * jac / tau_max[joint][:, None] @ jac_y)
 
             hull, jac_hull = self._hull_values(z, T, self._hull_rows[s])
@@ -306,9 +323,12 @@ class TrajectoryOptimizer:
             start = stop
         return out
 
-    def set_working_set(self, x: np.ndarray, margin: float) -> bool:
-        """Put every row whose ratio at x exceeds 1 − margin into the working set (rows
-        already in it stay). Returns whether the set grew."""
+    def set_working_set(self, x: np.ndarray, margin: float,
+                        hull_margin: float | None = None) -> bool:
+        """Put every row whose ratio at x exceeds 1 − margin (1 − hull_margin for the hull
+        rows, default the same) into the working set; rows already in it stay. Returns
+        whether the set grew."""
+        hull_margin = margin if hull_margin is None else hull_margin
         self._cache_x = None
         ratios = self._row_ratios(self.evaluate(x).inequality, x)
         grew = False
@@ -317,7 +337,11 @@ class TrajectoryOptimizer:
             n_torque = 2 * len(points.torque) * self.robot.dof
             n_hull = len(self._hull_rows[s])
             torque = np.flatnonzero(ratios[start:start + n_torque] > -margin)
-            hull = np.flatnonzero(ratios[start + n_torque:start + n_torque + n_hull] > -margin)
+            # Position rows are rarely active and many: they take the torque rows' margin.
+            hull_margins = np.where(self._hull_power[self._hull_rows[s]] > 0, hull_margin,
+                                    margin)
+            hull = np.flatnonzero(ratios[start + n_torque:start + n_torque + n_hull] >
+                                  -hull_margins)
             new_torque = np.union1d(self._working_torque[s], torque)
             new_hull = np.union1d(self._working_hull[s], hull)
             grew |= len(new_torque) > len(self._working_torque[s]) or \
@@ -349,6 +373,41 @@ class TrajectoryOptimizer:
             violation = max(violation, float(np.abs(self.a_eq @ x - self.b_eq).max()))
         return violation
 
+    def gauss_newton_hessian(self, x: np.ndarray) -> np.ndarray:
+        """H ≈ ∇²J(x) from the squares in the integrand, shape (len(x), len(x)):
+
+            effort        H = 2 Σ_s T_s Σ_k w_k J_kᵀ J_k,         J_k = ∂τ(s_k)/∂x
+            energy loss   H = 2 Σ_s T_s Σ_k w_k J_kᵀ diag(r) J_k,  J_k = ∂i(s_k)/∂x
+
+        (for energy loss the resistive loss r i², which dominates). It preconditions the
+        solve; it need not be exact.
+        """
+        robot, layout, dof = self.robot, self.layout, self.robot.dof
+        weights = self.quadrature.weights
+        hessian = np.zeros((layout.size, layout.size))
+        motors = robot.motors
+        for s, points in enumerate(self.points):
+            z, T, jac_y = layout.sector_state(x, s)
+            basis = tuple(a[points.quad] for a in points.basis)
+            q, qd, qdd = basis[0] @ z, basis[1] @ z / T, basis[2] @ z / T ** 2
+            dyn = inverse_dynamics_derivatives(robot.model, self._pin_data, q, qd, qdd)
+            n_nodes = len(q)
+            point, joint = np.repeat(np.arange(n_nodes), dof), np.tile(np.arange(dof), n_nodes)
+            jac = _torque_jacobian(dyn, basis, qd, qdd, T, point, joint) @ jac_y
+            row_weight = T * np.repeat(weights, dof)
+            if self.problem.objective is not Objective.EFFORT:
+                g, km = motors.gear_ratio[joint], motors.torque_constant[joint]
+                # ∂q̈_j(s_k)/∂y_s: A₂[k, m]/T² at z[m, j], and −2 q̈/T at T.
+                d_qdd = np.zeros((n_nodes * dof, jac_y.shape[0]))
+                d_qdd[:, :-1] = np.einsum('km,jl->kjml', basis[2] / T ** 2,
+                                          np.eye(dof)).reshape(n_nodes * dof, -1)
+                d_qdd[:, -1] = -2.0 * qdd.ravel() / T
+                jac = (jac / (g * km)[:, None] +
+                       (motors.rotor_inertia[joint] * g / km)[:, None] * (d_qdd @ jac_y))
+                row_weight = row_weight * motors.resistance[joint]
+            hessian += 2.0 * (jac * row_weight[:, None]).T @ jac
+        return hessian
+
     # --- the solve ---------------------------------------------------------------------
 
     def solve(self, x0: np.ndarray, deadline: float, *, feedback=None, cancel=None,
@@ -364,7 +423,7 @@ class TrajectoryOptimizer:
         """
         lower, upper = self.layout.bounds()
         x = np.clip(x0, lower, upper)
-        self.set_working_set(x, WORKING_MARGIN)
+        self.set_working_set(x, WORKING_MARGIN, WORKING_MARGIN_HULL)
         reason = 'not started'
         best_x, best_cost = None, np.inf
         while True:
@@ -380,44 +439,58 @@ class TrajectoryOptimizer:
                 return best_x, reason
 
     def _solve_working_set(self, x0, deadline, feedback, cancel, counter):
+        """One SLSQP run on the working set, in preconditioned variables
+        x = x₀ + S y with Sᵀ H S = I for the Gauss–Newton Hessian H at x₀, so that the
+        solver's initial quasi-Newton model (the identity) is already close to the
+        curvature of the problem. Box bounds would not survive the change of variables;
+        those of positions and derivatives are implied by the hull rows, and the
+        bounds on free durations become rows of their own."""
         layout = self.layout
-        lower, upper = layout.bounds()
         scale = max(abs(self.evaluate(x0).cost), 1e-9)
+        hessian = self.gauss_newton_hessian(x0) / scale
+        hessian += (1e-9 * np.trace(hessian) / len(x0) + 1e-12) * np.eye(len(x0))
+        transform = np.linalg.inv(np.linalg.cholesky(hessian)).T
         mask = self._working_mask()
+        durations = [i for i in layout.duration if i is not None]
+        bound_rows = np.vstack([-transform[durations], transform[durations]])
+        bound_offsets = np.concatenate([MIN_SECTOR_DURATION_S - x0[durations],
+                                        x0[durations] - MAX_SECTOR_DURATION_S])
         started = time.monotonic()
         last = {'x': None}
 
-        def objective(x, grad):
+        def to_x(y):
+            return x0 + transform @ y
+
+        def objective(y, grad):
             if cancel is not None and cancel():
                 raise Canceled()
+            x = to_x(y)
             ev = self.evaluate(x)
             counter[0] += 1
-            last['x'] = x.copy()
+            last['x'] = x
             if feedback is not None:
                 feedback(Progress(counter[0], ev.cost, self.max_violation(x),
                                   time.monotonic() - started))
             if grad.size:
-                grad[:] = ev.gradient / scale
+                grad[:] = transform.T @ ev.gradient / scale
             return ev.cost / scale
 
-        def inequalities(result, x, grad):
-            ev = self.evaluate(x)
-            result[:] = ev.inequality[mask]
+        def inequalities(result, y, grad):
+            ev = self.evaluate(to_x(y))
+            result[:] = np.concatenate([ev.inequality[mask], bound_rows @ y + bound_offsets])
             if grad.size:
-                grad[:] = ev.inequality_jacobian
+                grad[:] = np.vstack([ev.inequality_jacobian @ transform, bound_rows])
 
-        def equalities(result, x, grad):
-            result[:] = self.a_eq @ x - self.b_eq
+        def equalities(result, y, grad):
+            result[:] = self.a_eq @ to_x(y) - self.b_eq
             if grad.size:
-                grad[:] = self.a_eq
+                grad[:] = self.a_eq @ transform
 
         opt = nlopt.opt(nlopt.LD_SLSQP, layout.size)
-        opt.set_lower_bounds(lower)
-        opt.set_upper_bounds(upper)
         opt.set_min_objective(objective)
-        if mask.any():
-            opt.add_inequality_mconstraint(inequalities,
-                                           np.full(int(mask.sum()), CONSTRAINT_TOLERANCE))
+        n_rows = int(mask.sum()) + len(bound_offsets)
+        if n_rows:
+            opt.add_inequality_mconstraint(inequalities, np.full(n_rows, CONSTRAINT_TOLERANCE))
         if len(self.b_eq):
             opt.add_equality_mconstraint(equalities, np.full(len(self.b_eq), 1e-10))
         opt.set_ftol_rel(FTOL_REL)
@@ -427,8 +500,8 @@ class TrajectoryOptimizer:
             return None, 'time budget reached'
         opt.set_maxtime(remaining)
         try:
-            x = opt.optimize(x0)
-            return x, _RESULT_NAMES.get(opt.last_optimize_result(), 'stopped')
+            y = opt.optimize(np.zeros(layout.size))
+            return to_x(y), _RESULT_NAMES.get(opt.last_optimize_result(), 'stopped')
         except nlopt.RoundoffLimited:
             return last['x'], 'roundoff-limited'
         except Canceled:

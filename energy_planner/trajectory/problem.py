@@ -36,6 +36,7 @@ from energy_planner.trajectory.spline import BOUNDARY_ROWS, SectorSpline
 # Free interior control points per sector and joint; chosen by the study in
 # docs/BENCHMARKS.md ("control points").
 DEFAULT_INTERIOR_CONTROL_POINTS = 4
+DEFAULT_HULL_REFINEMENT = 2
 MIN_SECTOR_DURATION_S = 0.01
 MAX_SECTOR_DURATION_S = 1000.0
 
@@ -110,6 +111,9 @@ class SolverOptions:
         smoothing_w: ε of the smooth max(·, 0) in the energy-loss integrands [W].
         starts: Number of initial guesses tried while the budget lasts (the cost landscape
             has several basins); the best feasible result wins.
+        hull_refinement: Knots inserted per knot span, plus one, before the convex-hull
+            bounds on position and velocity are taken (``SectorSpline.hull_matrix``); 1 is
+            the plain control polygon of thesis eq. 3.2.9.
     """
 
     interior_control_points: int = DEFAULT_INTERIOR_CONTROL_POINTS
@@ -117,6 +121,7 @@ class SolverOptions:
     time_budget_s: float = 10.0
     smoothing_w: float = 0.05
     starts: int = 1
+    hull_refinement: int = DEFAULT_HULL_REFINEMENT
 
     def __post_init__(self):
         if not 1 <= self.interior_control_points <= 64:
@@ -129,6 +134,8 @@ class SolverOptions:
             raise InvalidRequestError('options.smoothing_w', 'must be > 0')
         if self.starts < 1:
             raise InvalidRequestError('options.starts', 'must be >= 1')
+        if not 1 <= self.hull_refinement <= 32:
+            raise InvalidRequestError('options.hull_refinement', 'must be in 1..32')
 
 
 @dataclass(frozen=True)

@@ -81,6 +81,28 @@ def derivative_matrix(knots: np.ndarray, order: int) -> np.ndarray:
     return d
 
 
+def refine_knots(knots: np.ndarray, refinement: int) -> np.ndarray:
+    """``knots`` with ``refinement`` − 1 knots inserted evenly into every non-empty span."""
+    if refinement < 1:
+        raise ValueError('refinement must be >= 1')
+    spans = [np.linspace(a, b, refinement + 1)[1:-1]
+             for a, b in zip(knots[:-1], knots[1:]) if b > a]
+    return np.sort(np.concatenate([knots, *spans]))
+
+
+def knot_insertion_matrix(knots: np.ndarray, refined: np.ndarray, order: int) -> np.ndarray:
+    """R with c' = R c: control points on ``refined`` knots (a superset of ``knots``) of the
+    same spline. Both bases span the curve, so collocation at the refined basis's Greville
+    abscissae determines R exactly. Shape (len(refined) − order, len(knots) − order)."""
+    n = len(refined) - order
+    if order > 1:
+        greville = np.array([refined[i + 1:i + order].mean() for i in range(n)])
+    else:
+        greville = (refined[:n] + refined[1:n + 1]) / 2.0
+    return np.linalg.solve(basis_matrix(refined, order, greville),
+                           basis_matrix(knots, order, greville))
+
+
 @dataclass(frozen=True)
 class SectorSpline:
     """The B-spline of one sector with ``n_interior`` free control points per joint.
@@ -140,9 +162,21 @@ class SectorSpline:
         return basis_matrix(knots, ORDER - r, s) @ self.derivative_maps[r] @ \
             self.reduced_to_control
 
-    def hull_matrix(self, r: int) -> np.ndarray:
-        """D_r Z, shape (m − r, m): the control points of q̃^(r), which bound it (3.2.9)."""
-        return self.derivative_maps[r] @ self.reduced_to_control
+    def hull_matrix(self, r: int, refinement: int = 1) -> np.ndarray:
+        """Control points of q̃^(r) as a map from z, which bound q̃^(r) (3.2.9).
+
+        With ``refinement`` = 1 this is D_r Z, shape (m − r, m). A larger value first
+        inserts ``refinement`` − 1 knots evenly into every knot span: the same curve gets
+        more control points, which lie closer to it (the distance shrinks with the square
+        of the span), so the convex-hull bound tightens towards the exact limit while
+        staying sufficient, without adding decision variables.
+        """
+        control = self.derivative_maps[r] @ self.reduced_to_control
+        if refinement == 1:
+            return control
+        knots = self.knots[r:len(self.knots) - r] if r else self.knots
+        refined = refine_knots(knots, refinement)
+        return knot_insertion_matrix(knots, refined, ORDER - r) @ control
 
     def initial_interior(self, z_start: np.ndarray, z_end: np.ndarray) -> np.ndarray:
         """Interior control points spaced evenly between c₃ and c_{m−2}: a smooth initial
