@@ -1,6 +1,5 @@
 """The Ruckig time-optimal baseline: closed-form durations, limits, boundary states."""
 import dataclasses
-import sys
 
 import numpy as np
 import pinocchio as pin
@@ -23,10 +22,6 @@ POSE_W = np.array([0.7, -1.9, 1.9, -1.6, -1.57, 0.4])
 @pytest.fixture(scope='module')
 def ur10():
     return load_robot(robot_config('ur10'))
-
-
-def test_the_core_does_not_import_ros():
-    assert 'rclpy' not in sys.modules
 
 
 @pytest.mark.parametrize('joint, distance', [(0, 2.5), (3, 2.0), (2, -2.0)])

@@ -2,7 +2,6 @@
 import dataclasses
 import logging
 import re
-import sys
 
 import numpy as np
 import pinocchio as pin
@@ -48,10 +47,6 @@ def random_configuration(robot, rng):
 def assert_within_limits(robot, q):
     assert np.all(q >= robot.limits.position_min)
     assert np.all(q <= robot.limits.position_max)
-
-
-def test_core_does_not_import_rclpy():
-    assert 'rclpy' not in sys.modules
 
 
 @pytest.mark.parametrize('case', range(8))

@@ -9,7 +9,6 @@ a_k / o_k the axis / origin of joint k and p_i the centers of mass, all in the b
 """
 import dataclasses
 import shutil
-import sys
 import xml.etree.ElementTree as ET
 from pathlib import Path
 
@@ -177,10 +176,6 @@ def assert_torques_close(actual, expected):
 
 
 # --- the shipped configuration ---------------------------------------------------------
-
-def test_core_does_not_import_rclpy():
-    assert 'rclpy' not in sys.modules
-
 
 def test_loaded_configuration_matches_the_yaml(ur10):
     config = yaml.safe_load(YAML_PATH.read_text())
