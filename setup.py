@@ -15,6 +15,7 @@ setup(
         ('share/' + PACKAGE + '/config', glob('config/*.yaml')),
         ('share/' + PACKAGE + '/config/robots', glob('config/robots/*')),
         ('share/' + PACKAGE + '/config/cells', glob('config/cells/*')),
+        ('share/' + PACKAGE + '/config/problems', glob('config/problems/*')),
     ],
     install_requires=['setuptools'],
     zip_safe=True,

@@ -6,7 +6,8 @@ The format of the reference benchmark (``bench/problems.yaml`` of the shared ben
     tool_frame: tool0           # optional, default tool0
     limits: {position_min, position_max, velocity, acceleration, jerk, torque}
     motors: {gear_ratio, torque_constant, back_emf_constant, resistance, inductance,
-             rotor_inertia}
+             rotor_inertia}     # limits and motors: both or neither; without them the
+                                # shipped configuration config/robots/<robot>.yaml is used
     poses: {A: [...], B: [...]}
     problems:
       - id: P1
@@ -27,8 +28,8 @@ import numpy as np
 import yaml
 
 from energy_planner.errors import ConfigError
-from energy_planner.resources import config_dir
-from energy_planner.robot import Payload, Robot, robot_from_parameters
+from energy_planner.resources import config_dir, robot_config
+from energy_planner.robot import Payload, Robot, load_robot, robot_from_parameters
 from energy_planner.trajectory.objective import Objective
 from energy_planner.trajectory.problem import (Duration, SolverOptions, TaskSpaceWaypoint,
                                                TrajectoryProblem, Waypoint, resolve_task_space)
@@ -75,16 +76,23 @@ def load_problem_file(path: str | Path) -> ProblemFile:
         raise ConfigError(str(path), f'not valid YAML: {error}') from None
     if not isinstance(data, dict):
         raise ConfigError(str(path), 'must be a mapping')
-    for key in ('robot', 'limits', 'motors', 'poses', 'problems'):
+    for key in ('robot', 'poses', 'problems'):
         if key not in data:
             raise ConfigError(f'{path}: {key}', 'missing')
     name = str(data['robot'])
-    urdf = path.parent / f'{name}.urdf'
-    if not urdf.exists():
-        urdf = config_dir() / 'robots' / f'{name}.urdf'
-    robot = robot_from_parameters(urdf, data['limits'], data['motors'], robot_id=name,
-                                  tool_frame=str(data.get('tool_frame', 'tool0')),
-                                  source=str(path))
+    if 'limits' in data or 'motors' in data:
+        urdf = path.parent / f'{name}.urdf'
+        if not urdf.exists():
+            urdf = config_dir() / 'robots' / f'{name}.urdf'
+        robot = robot_from_parameters(urdf, data.get('limits'), data.get('motors'),
+                                      robot_id=name,
+                                      tool_frame=str(data.get('tool_frame', 'tool0')),
+                                      source=str(path))
+    elif robot_config(name).exists():
+        robot = load_robot(robot_config(name))
+    else:
+        raise ConfigError(f'{path}: robot', f'no shipped configuration for {name!r}; give '
+                                            'limits and motors in the file')
     poses = {}
     for key, value in data['poses'].items():
         try:

@@ -315,3 +315,12 @@ def plan_to_msg(result: PlanResult, sample_period_s: float,
             equal_duration_cost=float(comparison.equal_duration_cost),
             max_torque_ratio=float(comparison.time_optimal_torque_ratio))
     return msg
+
+
+def samples_from_joint_trajectory(msg: JointTrajectory) -> tuple[evaluate.SampledTrajectory,
+                                                                  np.ndarray]:
+    """The samples and torques (effort) of a JointTrajectory with all four fields."""
+    t = np.array([p.time_from_start.sec + p.time_from_start.nanosec * 1e-9 for p in msg.points])
+    q, qd, qdd, tau = (np.array([getattr(p, name) for p in msg.points], dtype=float)
+                       for name in ('positions', 'velocities', 'accelerations', 'effort'))
+    return evaluate.SampledTrajectory(t, q, qd, qdd), tau
