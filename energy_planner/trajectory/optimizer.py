@@ -47,6 +47,8 @@ CONSTRAINT_TOLERANCE = 1e-7
 # Rounds of torque-point refinement after the first solve.
 REFINEMENT_ROUNDS = 4
 REFINEMENT_POINTS = 6
+# Standard deviation of the displacement of interior control points in further starts.
+START_SPREAD_RAD = 0.5
 # Rows whose ratio exceeds 1 − this at the start of a solve enter the working set: torque
 # and position rows near their limit; velocity and acceleration hull rows of the sign the
 # motion has (the optimum often pushes them to their limits, far from where the initial
@@ -55,7 +57,7 @@ WORKING_MARGIN = 0.3
 WORKING_MARGIN_HULL = 1.0
 # A point counts as feasible when no row is violated by more than this.
 FEASIBILITY_TOLERANCE = 1e-6
-FTOL_REL = 1e-9
+FTOL_REL = 1e-8
 XTOL_REL = 1e-8
 
 
@@ -560,24 +562,24 @@ def plan(problem: TrajectoryProblem, *, initial: np.ndarray | None = None,
         return finish(Status.INFEASIBLE, str(error), None, 'not started')
     x0 = problem.layout.initial_guess() if initial is None else np.asarray(initial, float)
 
-    best_x, best_check, termination = None, None, 'not started'
-    for attempt in range(REFINEMENT_ROUNDS + 1):
-        x, termination = optimizer.solve(x0 if best_x is None else best_x, deadline,
-                                         feedback=feedback, cancel=cancel, counter=counter)
-        if termination == 'canceled' and x is None:
-            return finish(Status.CANCELED, 'canceled before a feasible point was found',
-                          best_x, termination)
-        if x is None:
+    best, last = None, None
+    for start in range(problem.options.starts):
+        if start and time.monotonic() >= deadline:
             break
-        checked = check(problem, optimizer.layout, x)
-        best_x, best_check = x, checked
-        if checked[2].torque <= 1.0 + LIMIT_TOLERANCE or termination == 'canceled':
+        x_start = x0 if start == 0 else _perturbed_start(problem.layout, x0, start)
+        last = _solve_with_refinement(optimizer, x_start, deadline, feedback, cancel, counter)
+        x, checked, termination = last
+        if checked is not None and checked[2].within(LIMIT_TOLERANCE) and \
+                (best is None or checked[1] < best[1][1]):
+            best = last
+        if termination == 'canceled':
             break
-        if time.monotonic() >= deadline:
-            break
-        optimizer = TrajectoryOptimizer(problem, _refined_torque_points(optimizer, checked[0]))
+    x, checked, termination = best or last
 
-    if best_check is None:
+    if checked is None:
+        if termination == 'canceled':
+            return finish(Status.CANCELED, 'canceled before a feasible point was found', None,
+                          termination)
         if termination == 'time budget reached' or time.monotonic() >= deadline:
             return finish(Status.TIMEOUT, f'no feasible point within the time budget of '
                                           f'{problem.options.time_budget_s:g} s', None,
@@ -586,16 +588,53 @@ def plan(problem: TrajectoryProblem, *, initial: np.ndarray | None = None,
                       Status.NOT_CONVERGED,
                       f'no trajectory satisfies every limit (solver: {termination})', None,
                       termination)
-    limits = best_check[2]
-    if termination == 'canceled':
+    if termination == 'canceled' and best is None:
         return finish(Status.CANCELED, 'canceled; the best feasible point so far is attached',
-                      best_x, termination, checked=best_check)
-    if not limits.within(LIMIT_TOLERANCE):
+                      x, termination, checked=checked)
+    if not checked[2].within(LIMIT_TOLERANCE):
         return finish(Status.INFEASIBLE,
                       f'the best trajectory found violates a limit by the independent check '
-                      f'(worst ratio {limits.worst():.4f})', best_x, termination,
-                      checked=best_check)
-    return finish(Status.SUCCESS, termination, best_x, termination, checked=best_check)
+                      f'(worst ratio {checked[2].worst():.4f})', x, termination,
+                      checked=checked)
+    if termination == 'canceled':
+        return finish(Status.CANCELED, 'canceled; the best feasible point so far is attached',
+                      x, termination, checked=checked)
+    return finish(Status.SUCCESS, termination, x, termination, checked=checked)
+
+
+def _solve_with_refinement(optimizer: TrajectoryOptimizer, x0, deadline, feedback, cancel,
+                           counter):
+    """Solve from x0; while the dense check finds a torque violation between the torque
+    sample points, add the worst times as sample points and re-solve from there.
+    Returns (x, check(x) or None, termination)."""
+    problem = optimizer.problem
+    x_best, checked_best, termination = None, None, 'not started'
+    for _ in range(REFINEMENT_ROUNDS + 1):
+        x, termination = optimizer.solve(x0 if x_best is None else x_best, deadline,
+                                         feedback=feedback, cancel=cancel, counter=counter)
+        if x is None:
+            break
+        x_best, checked_best = x, check(problem, optimizer.layout, x)
+        if checked_best[2].torque <= 1.0 + LIMIT_TOLERANCE or termination == 'canceled' or \
+                time.monotonic() >= deadline:
+            break
+        optimizer = TrajectoryOptimizer(problem,
+                                        _refined_torque_points(optimizer, checked_best[0]))
+    return x_best, checked_best, termination
+
+
+def _perturbed_start(layout, x0: np.ndarray, index: int) -> np.ndarray:
+    """Another initial guess, for another basin: the interior control points displaced at
+    random (seeded by ``index``, so plans are reproducible) and free durations scaled."""
+    rng = np.random.default_rng(index)
+    x = x0.copy()
+    for block in layout.interior:
+        x[block] += rng.normal(0.0, START_SPREAD_RAD, block.stop - block.start)
+    for i in layout.duration:
+        if i is not None:
+            x[i] *= rng.uniform(0.7, 1.6)
+    lower, upper = layout.bounds()
+    return np.clip(x, lower, upper)
 
 
 def check(problem: TrajectoryProblem, layout, x: np.ndarray):
