@@ -1,0 +1,113 @@
+"""Message ↔ core round trips (no rclpy.init needed)."""
+import numpy as np
+import pinocchio as pin
+import pytest
+from energy_planner_msgs.msg import ErrorCode, TrajectoryProblem as ProblemMsg, Waypoint as WaypointMsg
+
+from energy_planner.errors import InfeasibleError, InvalidRequestError, UnknownRobotError
+from energy_planner.nodes import conversions
+from energy_planner.robot import Payload
+from energy_planner.trajectory import evaluate
+from energy_planner.trajectory.objective import Objective
+from energy_planner.trajectory.problem import Duration, SolverOptions, TrajectoryProblem, Waypoint
+
+A = np.array([0.0, -1.8, 1.6, -1.4, -1.57, 0.0])
+B = np.array([1.4, -1.1, 0.9, -1.3, -1.57, 0.8])
+W = np.array([0.7, -1.9, 1.9, -1.6, -1.57, 0.4])
+DEFAULTS = conversions.RequestDefaults()
+
+
+@pytest.mark.parametrize('objective', list(Objective))
+@pytest.mark.parametrize('duration', [Duration.given(3.0), Duration.free(),
+                                      Duration.bounded(1.5, 4.0)])
+def test_problem_round_trip(ur10, objective, duration):
+    robot = ur10.with_payload(Payload(8.0, [0.0, 0.01, 0.05], np.diag([0.02, 0.03, 0.04])))
+    problem = TrajectoryProblem(
+        robot, (Waypoint(A, velocity=None), Waypoint(None, None, 0.0, time=1.2,
+                                                     position_guess=W),
+                Waypoint(B, acceleration=0.5 * np.ones(6))),
+        objective, duration, SolverOptions(interior_control_points=5, quadrature_points=17))
+    msg = conversions.problem_to_msg(problem)
+    back = conversions.plan_request_from_msg(msg, {'ur10': ur10}, DEFAULTS).problem
+    assert back.objective is objective and back.duration == duration
+    assert back.options.interior_control_points == 5 and back.options.quadrature_points == 17
+    assert back.robot.model_hash == robot.model_hash
+    for mine, theirs in zip(problem.waypoints, back.waypoints):
+        for field in ('position', 'velocity', 'acceleration', 'position_guess'):
+            a, b = getattr(mine, field), getattr(theirs, field)
+            assert (a is None) == (b is None), field
+            if a is not None:
+                np.testing.assert_array_equal(a, b)
+        assert mine.time == theirs.time
+
+
+def test_payload_round_trip():
+    payload = Payload(3.5, [0.1, -0.2, 0.3], [[0.1, 0.01, 0.02], [0.01, 0.2, 0.03],
+                                              [0.02, 0.03, 0.3]])
+    back = conversions.payload_from_msg(conversions.payload_to_msg(payload))
+    assert back.mass == payload.mass
+    np.testing.assert_array_equal(back.center_of_mass, payload.center_of_mass)
+    np.testing.assert_array_equal(back.inertia, payload.inertia)
+    assert conversions.payload_from_msg(conversions.payload_to_msg(None)) is None
+
+
+def test_joint_trajectory_round_trip(ur10):
+    rng = np.random.default_rng(3)
+    t = np.linspace(0.0, 1.234567891, 37)
+    samples = evaluate.SampledTrajectory(t, *(rng.normal(size=(37, 6)) for _ in range(3)))
+    tau = rng.normal(size=(37, 6))
+    msg = conversions.joint_trajectory_msg(ur10, samples, tau)
+    assert msg.joint_names == list(ur10.joint_names)
+    back, back_tau = conversions.samples_from_joint_trajectory(msg)
+    np.testing.assert_allclose(back.t, t, atol=1e-9)        # nanosecond stamps
+    for field in ('q', 'qd', 'qdd'):
+        np.testing.assert_array_equal(getattr(back, field), getattr(samples, field))
+    np.testing.assert_array_equal(back_tau, tau)
+
+
+def test_output_times_end_on_the_duration():
+    times = conversions.output_times(1.0, 0.3)
+    np.testing.assert_allclose(times, [0.0, 0.3, 0.6, 0.9, 1.0])
+    np.testing.assert_allclose(conversions.output_times(0.9, 0.3), [0.0, 0.3, 0.6, 0.9])
+
+
+def test_task_space_waypoint_resolves_through_ik(ur10):
+    msg = ProblemMsg(robot_id='ur10', duration_mode=ProblemMsg.DURATION_GIVEN, duration_s=2.0)
+    start = WaypointMsg(positions=list(A))
+    goal = WaypointMsg(space=WaypointMsg.TASK_SPACE)
+    pose = ur10.tool_pose(B)
+    goal.pose.position.x, goal.pose.position.y, goal.pose.position.z = pose.translation
+    q = pin.Quaternion(pose.rotation)
+    goal.pose.orientation.x, goal.pose.orientation.y = q.x, q.y
+    goal.pose.orientation.z, goal.pose.orientation.w = q.z, q.w
+    msg.waypoints = [start, goal]
+    problem = conversions.plan_request_from_msg(msg, {'ur10': ur10}, DEFAULTS).problem
+    resolved = problem.waypoints[1].position
+    assert pin.log6(ur10.tool_pose(resolved).inverse() * pose).np == pytest.approx(np.zeros(6),
+                                                                                   abs=1e-9)
+
+
+@pytest.mark.parametrize('error, code', [
+    (UnknownRobotError('robot_id', 'x'), ErrorCode.UNKNOWN_ROBOT),
+    (InvalidRequestError('waypoints', 'x'), ErrorCode.INVALID_REQUEST),
+    (InfeasibleError('pose', 'x'), ErrorCode.INFEASIBLE),
+    (RuntimeError('x'), ErrorCode.INTERNAL),
+])
+def test_error_codes(error, code):
+    assert conversions.error_code(error) == code
+
+
+def test_zero_options_take_the_node_defaults(ur10):
+    msg = conversions.problem_to_msg(TrajectoryProblem(ur10, (Waypoint(A), Waypoint(B)),
+                                                       duration=Duration.given(2.0)))
+    msg.options.interior_control_points = 0
+    msg.options.quadrature_points = 0
+    msg.options.time_budget_s = 0.0
+    defaults = conversions.RequestDefaults(SolverOptions(interior_control_points=7,
+                                                         quadrature_points=11,
+                                                         time_budget_s=3.0), 0.05)
+    request = conversions.plan_request_from_msg(msg, {'ur10': ur10}, defaults)
+    assert request.problem.options.interior_control_points == 7
+    assert request.problem.options.quadrature_points == 11
+    assert request.problem.options.time_budget_s == 3.0
+    assert request.sample_period_s == 0.05
