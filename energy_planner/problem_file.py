@@ -27,7 +27,7 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from energy_planner.errors import ConfigError
+from energy_planner.errors import ConfigError, EnergyPlannerError
 from energy_planner.resources import config_dir, robot_config
 from energy_planner.robot import Payload, Robot, load_robot, robot_from_parameters
 from energy_planner.trajectory.objective import Objective
@@ -93,6 +93,10 @@ def load_problem_file(path: str | Path) -> ProblemFile:
     else:
         raise ConfigError(f'{path}: robot', f'no shipped configuration for {name!r}; give '
                                             'limits and motors in the file')
+    if not isinstance(data['poses'], dict):
+        raise ConfigError(f'{path}: poses', 'must be a mapping of names to joint positions')
+    if not isinstance(data['problems'], list):
+        raise ConfigError(f'{path}: problems', 'must be a list')
     poses = {}
     for key, value in data['poses'].items():
         try:
@@ -118,9 +122,14 @@ def _problem(path, robot, poses, entry, index) -> ProblemSpec:
             from None
     payload = entry.get('payload')
     if payload is not None:
-        robot = robot.with_payload(Payload(float(payload['mass']),
-                                           payload.get('com', [0.0, 0.0, 0.0]),
-                                           np.diag(payload.get('inertia_diag', [0.0] * 3))))
+        if not isinstance(payload, dict) or 'mass' not in payload:
+            raise ConfigError(f'{where}.payload', 'needs at least a mass')
+        try:
+            robot = robot.with_payload(Payload(payload['mass'],
+                                               payload.get('com', [0.0, 0.0, 0.0]),
+                                               np.diag(payload.get('inertia_diag', [0.0] * 3))))
+        except (EnergyPlannerError, ValueError) as error:
+            raise ConfigError(f'{where}.payload', str(error)) from None
 
     def pose(key):
         if key not in poses:

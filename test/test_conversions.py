@@ -17,9 +17,10 @@ W = np.array([0.7, -1.9, 1.9, -1.6, -1.57, 0.4])
 DEFAULTS = conversions.RequestDefaults()
 
 
-@pytest.mark.parametrize('objective', list(Objective))
-@pytest.mark.parametrize('duration', [Duration.given(3.0), Duration.free(),
-                                      Duration.bounded(1.5, 4.0)])
+@pytest.mark.parametrize('objective, duration', [
+    (objective, duration) for objective in Objective
+    for duration in (Duration.given(3.0), Duration.free(), Duration.bounded(1.5, 4.0))
+    if not (objective is Objective.TIME and duration.value is not None)])
 def test_problem_round_trip(ur10, objective, duration):
     robot = ur10.with_payload(Payload(8.0, [0.0, 0.01, 0.05], np.diag([0.02, 0.03, 0.04])))
     problem = TrajectoryProblem(

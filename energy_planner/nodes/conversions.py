@@ -32,6 +32,7 @@ OBJECTIVES = {
     ProblemMsg.EFFORT: Objective.EFFORT,
     ProblemMsg.ENERGY_LOSS: Objective.ENERGY_LOSS,
     ProblemMsg.ENERGY_LOSS_SHARED_BUS: Objective.ENERGY_LOSS_SHARED_BUS,
+    ProblemMsg.TIME: Objective.TIME,
 }
 OBJECTIVE_CODES = {objective: code for code, objective in OBJECTIVES.items()}
 

@@ -164,11 +164,14 @@ def cost(robot: Robot, objective: Objective, traj: SampledTrajectory,
     EFFORT:                 ∫ τᵀτ dt                   [N² m² s]
     ENERGY_LOSS:            ∫ Σ_j max(i_j v_j, 0) dt   [J]
     ENERGY_LOSS_SHARED_BUS: ∫ max(Σ_j i_j v_j, 0) dt   [J]
+    TIME:                   the duration              [s]
 
     Args:
         tau: Shape (N, dof), the joint torques if already computed; by default from
             :func:`joint_torques`.
     """
+    if objective is Objective.TIME:
+        return float(traj.t[-1] - traj.t[0])
     tau = _torques(robot, traj, tau)
     if objective is Objective.EFFORT:
         power = np.sum(tau * tau, axis=1)

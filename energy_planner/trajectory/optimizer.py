@@ -236,11 +236,10 @@ class TrajectoryOptimizer:
 
     def evaluate(self, x: np.ndarray) -> _Evaluation:
         """Objective, gradient, every inequality row, and the Jacobian of the rows in the
-        working set (``self.working``), at x."""
+        working set, at x."""
         if self._cache_x is not None and np.array_equal(x, self._cache_x):
             return self._cache
         problem, robot, layout = self.problem, self.robot, self.layout
-        weights = self.quadrature.weights
         tau_max = robot.limits.torque
         dof = robot.dof
         cost = 0.0
@@ -252,39 +251,13 @@ class TrajectoryOptimizer:
             q, qd, qdd = a0 @ z, a1 @ z / T, a2 @ z / T ** 2
             dyn = inverse_dynamics_derivatives(robot.model, self._pin_data, q, qd, qdd)
 
-            # Integrand at the nodes and its sensitivities at every point.
-            quad = points.quad
-            if problem.objective is Objective.EFFORT:
-                e = energy.effort(dyn.tau[quad])
+            if problem.objective is Objective.TIME:
+                cost += T
+                gradient += jac_y[-1]
             else:
-                e = energy.energy_loss(
-                    robot.motors, dyn.tau[quad], qd[quad], qdd[quad],
-                    dyn.tau[points.minus], qdd[points.minus], dyn.tau[points.plus],
-                    qdd[points.plus], T,
-                    shared_bus=problem.objective is Objective.ENERGY_LOSS_SHARED_BUS,
-                    smoothing=problem.options.smoothing_w)
-            cost += T * weights @ e.value
-            w = (T * weights)[:, None]
-            d_tau = np.zeros_like(q)
-            d_qd = np.zeros_like(q)
-            d_qdd = np.zeros_like(q)
-            d_tau[quad] = w * e.d_tau
-            if e.d_qd is not None:
-                d_qd[quad] = w * e.d_qd
-                d_qdd[quad] = w * e.d_qdd
-            if points.rate:
-                d_tau[points.minus] = w * e.d_tau_minus
-                d_qdd[points.minus] = w * e.d_qdd_minus
-                d_tau[points.plus] = w * e.d_tau_plus
-                d_qdd[points.plus] = w * e.d_qdd_plus
-            g_q, g_v, g_a = dyn.pullback(d_tau)
-            g_v += d_qd
-            g_a += d_qdd
-            d_z = a0.T @ g_q + a1.T @ g_v / T + a2.T @ g_a / T ** 2
-            d_T = weights @ e.value - (np.sum(g_v * qd) + 2.0 * np.sum(g_a * qdd)) / T
-            if e.d_duration is not None:
-                d_T += T * weights @ e.d_duration
-            gradient += np.concatenate([d_z.ravel(), [d_T]]) @ jac_y
+                cost_s, d_y = self._integral(points, z, T, q, qd, qdd, dyn)
+                cost += cost_s
+                gradient += d_y @ jac_y
 
             # Torque limits at the torque sample points: ±τ/τ_max − 1 ≤ 0, rows ordered
             # (sign, point, joint).
@@ -310,6 +283,44 @@ class TrajectoryOptimizer:
                              np.vstack(jacobians) if jacobians else np.zeros((0, layout.size)))
         self._cache_x, self._cache = x.copy(), result
         return result
+
+    def _integral(self, points, z, T, q, qd, qdd, dyn):
+        """J_s = T Σ_k w_k Ẽ(s_k) of one sector and ∂J_s/∂y_s, y_s = (vec z_s, T_s)."""
+        problem, robot = self.problem, self.robot
+        weights = self.quadrature.weights
+        a0, a1, a2 = points.basis
+        quad = points.quad
+        if problem.objective is Objective.EFFORT:
+            e = energy.effort(dyn.tau[quad])
+        else:
+            e = energy.energy_loss(
+                robot.motors, dyn.tau[quad], qd[quad], qdd[quad],
+                dyn.tau[points.minus], qdd[points.minus], dyn.tau[points.plus],
+                qdd[points.plus], T,
+                shared_bus=problem.objective is Objective.ENERGY_LOSS_SHARED_BUS,
+                smoothing=problem.options.smoothing_w)
+        # Sensitivities of J_s to τ, q̇, q̈ at every evaluation point.
+        w = (T * weights)[:, None]
+        d_tau = np.zeros_like(q)
+        d_qd = np.zeros_like(q)
+        d_qdd = np.zeros_like(q)
+        d_tau[quad] = w * e.d_tau
+        if e.d_qd is not None:
+            d_qd[quad] = w * e.d_qd
+            d_qdd[quad] = w * e.d_qdd
+        if points.rate:
+            d_tau[points.minus] = w * e.d_tau_minus
+            d_qdd[points.minus] = w * e.d_qdd_minus
+            d_tau[points.plus] = w * e.d_tau_plus
+            d_qdd[points.plus] = w * e.d_qdd_plus
+        g_q, g_v, g_a = dyn.pullback(d_tau)
+        g_v += d_qd
+        g_a += d_qdd
+        d_z = a0.T @ g_q + a1.T @ g_v / T + a2.T @ g_a / T ** 2
+        d_T = weights @ e.value - (np.sum(g_v * qd) + 2.0 * np.sum(g_a * qdd)) / T
+        if e.d_duration is not None:
+            d_T += T * weights @ e.d_duration
+        return T * weights @ e.value, np.concatenate([d_z.ravel(), [d_T]])
 
     def _row_ratios(self, inequality: np.ndarray, x: np.ndarray) -> np.ndarray:
         """Every inequality row as ratio − 1 (≤ 0 within the limit): the velocity and
@@ -449,9 +460,12 @@ class TrajectoryOptimizer:
         bounds on free durations become rows of their own."""
         layout = self.layout
         scale = max(abs(self.evaluate(x0).cost), 1e-9)
-        hessian = self.gauss_newton_hessian(x0) / scale
-        hessian += (1e-9 * np.trace(hessian) / len(x0) + 1e-12) * np.eye(len(x0))
-        transform = np.linalg.inv(np.linalg.cholesky(hessian)).T
+        if self.problem.objective is Objective.TIME:
+            transform = np.eye(len(x0))       # a linear objective has no curvature to match
+        else:
+            hessian = self.gauss_newton_hessian(x0) / scale
+            hessian += (1e-9 * np.trace(hessian) / len(x0) + 1e-12) * np.eye(len(x0))
+            transform = np.linalg.inv(np.linalg.cholesky(hessian)).T
         mask = self._working_mask()
         durations = [i for i in layout.duration if i is not None]
         bound_rows = np.vstack([-transform[durations], transform[durations]])

@@ -158,6 +158,9 @@ class TrajectoryProblem:
         _validate_duration(self.duration, self.waypoints)
         if not isinstance(self.objective, Objective):
             raise InvalidRequestError('objective', f'unknown objective {self.objective!r}')
+        if self.objective is Objective.TIME and self.duration.value is not None:
+            raise InvalidRequestError('objective', 'minimizing time needs a free or bounded '
+                                                   'duration')
 
     @property
     def n_sectors(self) -> int:

@@ -8,6 +8,8 @@ Waypoint[] waypoints
 uint8 EFFORT=0                  # integral of tau^T tau dt
 uint8 ENERGY_LOSS=1             # integral of sum_j max(i_j v_j, 0) dt
 uint8 ENERGY_LOSS_SHARED_BUS=2  # integral of max(sum_j i_j v_j, 0) dt (common DC bus)
+uint8 TIME=3                    # the duration: fastest motion within every limit (needs a free
+                                # or bounded duration)
 uint8 objective
 
 uint8 DURATION_GIVEN=0          # the motion takes exactly duration_s

@@ -1,0 +1,78 @@
+"""Figures of a planned trajectory (thesis Fig. 3.6 and 3.8).
+
+Rendered off-screen with matplotlib's Agg canvas on a ``Figure`` of its own: no pyplot,
+so no display is needed, the caller's pyplot backend and open figures are left alone,
+and nothing stays registered after saving.
+"""
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from energy_planner.robot import Robot
+from energy_planner.trajectory.evaluate import SampledTrajectory
+
+ROW_LABELS = ('q [rad]', 'q̇ [rad/s]', 'q̈ [rad/s²]', 'τ [N m]')
+
+
+def plot_trajectory(robot: Robot, samples: SampledTrajectory, tau: np.ndarray,
+                    path: str | Path, *, waypoint_times=None, title: str = '') -> Path:
+    """Save a 4-row figure of q, q̇, q̈ and τ over t, one line per joint.
+
+    Each joint's limits are dashed lines in its color: position_min and position_max for
+    q, ±velocity, ±acceleration and ±torque for the others. Waypoint passing times are
+    vertical dotted lines.
+
+    Args:
+        robot: Its joint names label the lines; its limits are drawn.
+        samples: The trajectory, arrays of shape (N, dof).
+        tau: Joint torques at the samples, shape (N, dof) [N m].
+        path: Output file; the format follows its suffix (e.g. ``.png``).
+        waypoint_times: Passing times [s], shape (W,), or None.
+        title: Figure title.
+
+    Returns:
+        ``path`` as a Path.
+
+    Raises:
+        ValueError: if the shapes do not agree with the robot.
+    """
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    tau = np.asarray(tau, dtype=float)
+    if samples.dof != robot.dof:
+        raise ValueError(f'the trajectory has {samples.dof} joints, the robot has {robot.dof}')
+    if tau.shape != samples.q.shape:
+        raise ValueError(f'tau must have shape {samples.q.shape}, got {tau.shape}')
+    limits = robot.limits
+    rows = (
+        (samples.q, limits.position_min, limits.position_max),
+        (samples.qd, -limits.velocity, limits.velocity),
+        (samples.qdd, -limits.acceleration, limits.acceleration),
+        (tau, -limits.torque, limits.torque),
+    )
+    figure = Figure(figsize=(10.0, 11.0), layout='constrained')
+    FigureCanvasAgg(figure)
+    axes = figure.subplots(len(rows), 1, sharex=True)
+    colors = [f'C{j % 10}' for j in range(robot.dof)]
+    for ax, (values, lower, upper), label in zip(axes, rows, ROW_LABELS):
+        for j in range(robot.dof):
+            ax.plot(samples.t, values[:, j], color=colors[j], linewidth=1.4,
+                    label=robot.joint_names[j])
+            for bound in (lower[j], upper[j]):
+                ax.axhline(bound, color=colors[j], linestyle='--', linewidth=0.8, alpha=0.6)
+        for t in () if waypoint_times is None else np.asarray(waypoint_times, dtype=float):
+            ax.axvline(t, color='0.3', linestyle=':', linewidth=1.0)
+        ax.set_ylabel(label)
+        ax.grid(True, alpha=0.3)
+    axes[-1].set_xlabel('t [s]')
+    axes[-1].set_xlim(samples.t[0], samples.t[-1])
+    handles, labels = axes[0].get_legend_handles_labels()
+    figure.legend(handles, labels, loc='outside right upper', title='joint (-- limits)')
+    if title:
+        figure.suptitle(title)
+    path = Path(path)
+    figure.savefig(path, dpi=100)
+    return path
