@@ -26,6 +26,7 @@ setup(
     entry_points={
         'console_scripts': [
             'trajectory_service = energy_planner.nodes.trajectory_service:main',
+            'cost_model = energy_planner.nodes.cost_model:main',
             'energy-planner = energy_planner.cli:main',
         ],
     },

@@ -13,14 +13,16 @@ from typing import Mapping
 
 import numpy as np
 from builtin_interfaces.msg import Duration as DurationMsg
-from energy_planner_msgs.msg import (BaselineReport, ConstraintReport, ErrorCode, Payload as
-                                     PayloadMsg, TrajectoryPlan, Waypoint as WaypointMsg)
+from energy_planner_msgs.msg import (BaselineReport, ConstraintReport, CostModel as CostModelMsg,
+                                     ErrorCode, Payload as PayloadMsg, TrajectoryPlan,
+                                     Waypoint as WaypointMsg)
 from energy_planner_msgs.msg import TrajectoryProblem as ProblemMsg
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from energy_planner.errors import (EnergyPlannerError, InfeasibleError, InvalidRequestError,
                                    UnknownRobotError)
 from energy_planner.robot import Payload, Robot
+from energy_planner.scheduling.cost_model import CostModel, CostSample, ModelForm
 from energy_planner.trajectory import evaluate, ik
 from energy_planner.trajectory.comparison import BaselineComparison
 from energy_planner.trajectory.objective import Objective
@@ -61,11 +63,17 @@ def error_code(error: Exception) -> int:
 
 @dataclass(frozen=True)
 class PlanRequest:
-    """A planning request in core terms, with the node-level output settings."""
+    """A planning request in core terms, with the node-level output settings.
+
+    Attributes:
+        initial: Decision vectors to start from (a warm start), or None.
+    """
 
     problem: TrajectoryProblem
     sample_period_s: float
     with_baseline: bool
+    with_duration_slope: bool = False
+    initial: list | None = None
 
 
 @dataclass(frozen=True)
@@ -114,7 +122,29 @@ def plan_request_from_msg(msg: ProblemMsg, robots: Mapping[str, Robot],
                 problem.duration.value / sample_period > MAX_OUTPUT_SAMPLES:
             raise InvalidRequestError('options.sample_period_s',
                                       f'gives more than {MAX_OUTPUT_SAMPLES} output samples')
-        return PlanRequest(problem, sample_period, not msg.options.skip_baseline)
+        initial = _warm_start_from_msg(msg.options, problem)
+        return PlanRequest(problem, sample_period, not msg.options.skip_baseline,
+                           msg.options.compute_duration_slope and
+                           problem.duration.value is not None, initial)
+
+
+def _warm_start_from_msg(options, problem: TrajectoryProblem):
+    """[warm start, default initial guess], or None without a warm start."""
+    coordinates = np.asarray(options.warm_start_spline_coordinates, dtype=float)
+    if coordinates.size == 0:
+        return None
+    field = 'options.warm_start_spline_coordinates'
+    durations = np.asarray(options.warm_start_sector_durations_s, dtype=float)
+    rows = options.warm_start_interior_control_points + 6
+    dof, sectors = problem.robot.dof, problem.n_sectors
+    if durations.shape != (sectors,) or not np.all(np.isfinite(durations)) or \
+            np.any(durations <= 0):
+        raise InvalidRequestError('options.warm_start_sector_durations_s',
+                                  f'needs {sectors} positive durations')
+    if coordinates.size != sectors * rows * dof or not np.all(np.isfinite(coordinates)):
+        raise InvalidRequestError(field, f'needs {sectors} x {rows} x {dof} finite values')
+    reduced = list(coordinates.reshape(sectors, rows, dof))
+    return [problem.layout.warm_start(reduced, durations), problem.layout.initial_guess()]
 
 
 def payload_from_msg(msg: PayloadMsg) -> Payload | None:
@@ -287,8 +317,10 @@ def output_times(duration: float, period: float) -> np.ndarray:
 
 
 def plan_to_msg(result: PlanResult, sample_period_s: float,
-                comparison: BaselineComparison | None) -> TrajectoryPlan:
+                comparison: BaselineComparison | None,
+                duration_slope: float = math.nan) -> TrajectoryPlan:
     msg = TrajectoryPlan()
+    msg.duration_slope = float(duration_slope)
     msg.objective = OBJECTIVE_CODES[result.objective]
     msg.solve_time_s = float(result.solve_time_s)
     msg.iterations = int(result.iterations)
@@ -301,6 +333,9 @@ def plan_to_msg(result: PlanResult, sample_period_s: float,
         tau = evaluate.joint_torques(result.robot, samples.q, samples.qd, samples.qdd)
         msg.trajectory = joint_trajectory_msg(result.robot, samples, tau)
         msg.waypoint_times_s = trajectory.waypoint_times.tolist()
+        msg.interior_control_points = trajectory.spline.n_interior
+        msg.spline_coordinates = np.concatenate([z.ravel() for z in trajectory.reduced]).tolist()
+        msg.sector_durations_s = trajectory.durations.tolist()
     if result.limits is not None:
         msg.constraints = ConstraintReport(
             max_torque_ratio=float(result.limits.torque),
@@ -325,3 +360,31 @@ def samples_from_joint_trajectory(msg: JointTrajectory) -> tuple[evaluate.Sample
     q, qd, qdd, tau = (np.array([getattr(p, name) for p in msg.points], dtype=float)
                        for name in ('positions', 'velocities', 'accelerations', 'effort'))
     return evaluate.SampledTrajectory(t, q, qd, qdd), tau
+
+
+FORM_CODES = {ModelForm.EFFORT: CostModelMsg.EFFORT_FORM,
+              ModelForm.ENERGY_LOSS: CostModelMsg.ENERGY_LOSS_FORM}
+
+
+def cost_model_to_msg(model: CostModel, *, robot_id: str, task_id: str, key: str,
+                      objective: Objective, built_at_ns: int) -> CostModelMsg:
+    msg = CostModelMsg(robot_id=robot_id, task_id=task_id, key=key,
+                       objective=OBJECTIVE_CODES[objective], form=FORM_CODES[model.form])
+    msg.coefficients = [float(c) for c in model.coefficients]
+    msg.t_min_s, msg.t_opt_s, msg.t_max_s = model.t_min_s, model.t_opt_s, model.t_max_s
+    msg.sample_times_s = [s.time_s for s in model.samples]
+    msg.sample_costs = [s.cost for s in model.samples]
+    msg.sample_slopes = [s.slope for s in model.samples]
+    msg.max_relative_error = float(model.max_relative_error)
+    msg.built_at.sec, msg.built_at.nanosec = divmod(int(built_at_ns), 1_000_000_000)
+    return msg
+
+
+def cost_model_from_msg(msg: CostModelMsg) -> CostModel:
+    forms = {code: form for form, code in FORM_CODES.items()}
+    if msg.form not in forms:
+        raise InvalidRequestError('model.form', f'unknown form {msg.form}')
+    samples = tuple(CostSample(float(t), float(c), float(d)) for t, c, d in
+                    zip(msg.sample_times_s, msg.sample_costs, msg.sample_slopes))
+    return CostModel(forms[msg.form], np.asarray(msg.coefficients, dtype=float), msg.t_min_s,
+                     msg.t_opt_s, msg.t_max_s, samples, msg.max_relative_error)

@@ -8,6 +8,7 @@ with success = false, an error code and a message naming the field.
 """
 from __future__ import annotations
 
+import math
 import threading
 import time
 from pathlib import Path
@@ -26,7 +27,7 @@ from energy_planner.errors import ConfigError, EnergyPlannerError
 from energy_planner.nodes import conversions
 from energy_planner.resources import robot_config
 from energy_planner.robot import load_robot
-from energy_planner.trajectory import comparison
+from energy_planner.trajectory import comparison, sensitivity
 from energy_planner.trajectory.optimizer import plan
 from energy_planner.trajectory.problem import SolverOptions
 
@@ -99,14 +100,18 @@ class TrajectoryServiceNode(Node):
             self._pending += 1
         try:
             request = conversions.plan_request_from_msg(problem_msg, self.robots, self.defaults)
-            result = plan(request.problem, feedback=feedback, cancel=cancel)
+            result = plan(request.problem, initial=request.initial, feedback=feedback,
+                          cancel=cancel)
             report = comparison.compare(request.problem, result) \
                 if request.with_baseline and result.trajectory is not None else None
+            slope = math.nan
+            if request.with_duration_slope and result.success:
+                slope = sensitivity.duration_slope(request.problem, result.decision).slope
             code = conversions.STATUS_CODES[result.status]
             message = result.message if result.success else \
                 f'{result.status.value}: {result.message}'
             return (result.success, code, message,
-                    conversions.plan_to_msg(result, request.sample_period_s, report))
+                    conversions.plan_to_msg(result, request.sample_period_s, report, slope))
         except EnergyPlannerError as error:
             return False, conversions.error_code(error), str(error), TrajectoryPlan()
         except Exception as error:  # a bug must not take the node down

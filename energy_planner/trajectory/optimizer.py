@@ -522,8 +522,8 @@ class TrajectoryOptimizer:
             return last['x'], 'roundoff-limited'
         except Canceled:
             return last['x'], 'canceled'
-        except (RuntimeError, ValueError) as error:
-            return last['x'], f'solver failure ({error})'
+        except Exception as error:   # NLopt's failure types do not share a base class
+            return last['x'], f'solver failure ({type(error).__name__}: {error})'
 
 
 _RESULT_NAMES = {
@@ -540,15 +540,17 @@ class _Infeasible(Exception):
     """A problem that no trajectory can satisfy, detected before the solve."""
 
 
-def plan(problem: TrajectoryProblem, *, initial: np.ndarray | None = None,
+def plan(problem: TrajectoryProblem, *, initial=None,
          feedback: Callable[[Progress], None] | None = None,
          cancel: Callable[[], bool] | None = None) -> PlanResult:
     """Solve an energy-optimal point-to-point problem.
 
     Args:
         problem: The validated problem.
-        initial: A decision vector to start from (e.g. the solution of a neighbouring
-            problem); by default ``DecisionLayout.initial_guess``.
+        initial: A decision vector to start from (e.g. ``DecisionLayout.warm_start`` of a
+            neighbouring problem's solution), or a list of them, each tried while the
+            budget lasts; by default ``DecisionLayout.initial_guess``. Further starts up to
+            ``options.starts`` perturb the first.
         feedback: Called after every objective evaluation.
         cancel: Polled at every evaluation; returning True stops the solve.
 
@@ -574,13 +576,23 @@ def plan(problem: TrajectoryProblem, *, initial: np.ndarray | None = None,
         optimizer = TrajectoryOptimizer(problem)
     except _Infeasible as error:
         return finish(Status.INFEASIBLE, str(error), None, 'not started')
-    x0 = problem.layout.initial_guess() if initial is None else np.asarray(initial, float)
+    if initial is None:
+        initials = [problem.layout.initial_guess()]
+    elif isinstance(initial, np.ndarray) and initial.ndim == 1:
+        initials = [initial]
+    else:
+        initials = [np.asarray(x, dtype=float) for x in initial]
+    for x in initials:
+        if x.shape != (problem.layout.size,):
+            raise ValueError(f'an initial point has {x.size} values, the problem has '
+                             f'{problem.layout.size} decision variables')
 
     best, last = None, None
-    for start in range(problem.options.starts):
+    for start in range(max(problem.options.starts, len(initials))):
         if start and time.monotonic() >= deadline:
             break
-        x_start = x0 if start == 0 else _perturbed_start(problem.layout, x0, start)
+        x_start = initials[start] if start < len(initials) else \
+            _perturbed_start(problem.layout, initials[0], start)
         last = _solve_with_refinement(optimizer, x_start, deadline, feedback, cancel, counter)
         x, checked, termination = last
         if checked is not None and checked[2].within(LIMIT_TOLERANCE) and \

@@ -433,6 +433,56 @@ class DecisionLayout:
                                                        z[-BOUNDARY_ROWS:]).ravel()
         return x
 
+    def warm_start(self, reduced, durations: np.ndarray) -> np.ndarray:
+        """x for this problem from a trajectory through the same waypoints (its reduced
+        coordinates per sector and sector durations), uniformly time-scaled to this
+        problem's duration when that is given.
+
+        A uniform time scaling t → αt keeps every normalized-time spline q̃(s), so the
+        reduced coordinates z (which hold q, T q̇, T² q̈) stay as they are; only the
+        durations scale by α and the physical waypoint derivatives by 1/α and 1/α². This
+        is the continuation in T of thesis 4.3.3: neighbouring execution times start from
+        each other's optimum.
+        """
+        problem, dof, b = self.problem, self.dof, BOUNDARY_ROWS
+        if len(reduced) != problem.n_sectors:
+            raise ValueError('the warm start has another number of sectors')
+        durations = np.asarray(durations, dtype=float)
+        total = problem.duration.value
+        alpha = 1.0 if total is None else total / durations.sum()
+        durations = durations * alpha
+        for sectors, run_total in self.time_equalities:
+            durations[sectors] *= run_total / durations[sectors].sum()
+        x = np.zeros(self.size)
+        for s, i in enumerate(self.duration):
+            if i is not None:
+                x[i] = durations[s]
+        for w in range(len(problem.waypoints)):
+            # Waypoint w starts sector w (the last one ends sector w − 1).
+            s, first = (w, True) if w < problem.n_sectors else (w - 1, False)
+            z, T = reduced[s], durations[s]
+            rows = (0, 1, 2) if first else (-1, -2, -3)
+            for block, row, power in ((self.position[w], rows[0], 0),
+                                      (self.velocity[w], rows[1], 1),
+                                      (self.acceleration[w], rows[2], 2)):
+                if block is not None:
+                    x[block] = z[row] / T ** power
+        spline = problem.spline
+        for s, block in enumerate(self.interior):
+            z = np.asarray(reduced[s])
+            if len(z) == self.n_reduced:
+                x[block] = z[b:-b].ravel()
+            else:   # another number of control points: least squares on the same curve
+                old = SectorSpline(len(z) - 2 * b)
+                s_fit = np.linspace(0.0, 1.0, 4 * self.n_reduced)
+                target = old.evaluation_matrix(s_fit, 0) @ z
+                basis = spline.evaluation_matrix(s_fit, 0)
+                ends = np.zeros((self.n_reduced, dof))
+                ends[:b], ends[-b:] = z[:b], z[-b:]
+                x[block] = np.linalg.lstsq(basis[:, b:-b], target - basis @ ends,
+                                           rcond=None)[0].ravel()
+        return x
+
     def _guess_durations(self, estimate: np.ndarray) -> np.ndarray:
         problem = self.problem
         durations = np.where([d is None for d in self.fixed_duration], 2.0 * estimate,

@@ -5,3 +5,12 @@ uint32 quadrature_points         # Gauss-Legendre points per sector
 float64 sample_period_s          # period of the returned JointTrajectory points [s]
 float64 time_budget_s            # wall-clock budget of the solve [s]
 bool skip_baseline               # do not compute the Ruckig time-optimal baseline
+bool compute_duration_slope      # fill TrajectoryPlan.duration_slope (given durations)
+
+# Warm start from an earlier plan through the same waypoints: its TrajectoryPlan fields
+# interior_control_points, spline_coordinates and sector_durations_s. The plan is
+# time-scaled to this problem's duration and tried before the default initial guess.
+# Empty: no warm start.
+uint32 warm_start_interior_control_points
+float64[] warm_start_spline_coordinates
+float64[] warm_start_sector_durations_s

@@ -13,3 +13,15 @@ uint32 iterations                  # objective evaluations
 string termination                 # why the solver stopped
 ConstraintReport constraints
 BaselineReport baseline
+
+# dC*/dT: how the optimal cost changes with the given duration, by the envelope theorem
+# (PlanOptions.compute_duration_slope; NaN otherwise) [cost unit per s].
+float64 duration_slope
+
+# The planned B-splines: per sector, its reduced coordinates z (interior_control_points
+# + 6 rows, one column per joint, row-major; see docs/FORMULATION.md), sector after
+# sector; and the sector durations. Feed them to PlanOptions.warm_start_* to start a
+# neighbouring problem from this plan.
+uint32 interior_control_points
+float64[] spline_coordinates
+float64[] sector_durations_s

@@ -1,0 +1,362 @@
+"""cost_model: builds and caches each robot-task pair's optimal energy C*(T).
+
+Action ``build_cost_model`` (BuildCostModel) runs the four-point build of thesis 4.3.3
+(``scheduling.build``) with feedback after each solve; service ``get_cost_model``
+(GetCostModel) answers from the cache or with NOT_BUILT; every newly built model is
+published on ``cost_models`` (reliable, transient_local). Models persist in an SQLite
+cache (``scheduling.cache``).
+
+The solves come from trajectory_service processes over ROS (their PlanTrajectory
+actions, listed in the ``workers`` parameter), not from an optimizer in this process:
+builds of different tasks run in parallel on different workers, on this host or on
+others of the same ROS domain. A worker that fails or vanishes mid-solve is replaced by
+the next one; if none can do a solve, the build fails naming that solve, and nothing is
+cached.
+"""
+from __future__ import annotations
+
+import copy
+import dataclasses
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+import rclpy
+from energy_planner_msgs.action import BuildCostModel
+from energy_planner_msgs.action import PlanTrajectory as PlanTrajectoryAction
+from energy_planner_msgs.msg import CostModel as CostModelMsg, ErrorCode
+from energy_planner_msgs.msg import TrajectoryProblem as ProblemMsg
+from energy_planner_msgs.srv import GetCostModel
+from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.action import ActionClient, ActionServer, CancelResponse, GoalResponse
+from rclpy.callback_groups import ReentrantCallbackGroup
+from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+from energy_planner.errors import ConfigError, EnergyPlannerError, InvalidRequestError
+from energy_planner.nodes import conversions
+from energy_planner.resources import robot_config
+from energy_planner.robot import load_robot
+from energy_planner.scheduling.build import (DEFAULT_LONG_TIME_FACTOR, BuildProgress, Solve,
+                                             SolveFailed, build_cost_model)
+from energy_planner.scheduling.cache import CostModelCache, default_cache_path
+from energy_planner.scheduling.cost_model import DEFAULT_VALUE_WEIGHT
+from energy_planner.scheduling.task import cache_key
+from energy_planner.trajectory.objective import Objective
+
+# Latest models for late subscribers: a scheduler that starts after the builds still
+# receives them (nav2 latches its maps the same way).
+COST_MODELS_QOS = QoSProfile(reliability=ReliabilityPolicy.RELIABLE,
+                             durability=DurabilityPolicy.TRANSIENT_LOCAL,
+                             history=HistoryPolicy.KEEP_LAST, depth=100)
+
+
+class Canceled(Exception):
+    pass
+
+
+class WorkerPool:
+    """PlanTrajectory action clients of the trajectory_service workers. A solve goes to a
+    free worker; if it fails to answer, to the next."""
+
+    def __init__(self, node: Node, names, timeout_s: float, group):
+        self.clients = [ActionClient(node, PlanTrajectoryAction, name, callback_group=group)
+                        for name in names]
+        self.names = list(names)
+        self.timeout_s = timeout_s
+        self._busy = [0] * len(self.clients)
+        self._lock = threading.Lock()
+
+    def destroy(self):
+        for client in self.clients:
+            client.destroy()
+
+    def _order(self):
+        with self._lock:
+            return sorted(range(len(self.clients)), key=lambda i: self._busy[i])
+
+    def solve(self, problem_msg, what: str, cancel) -> object:
+        """The PlanTrajectory result of ``problem_msg`` from the first worker that
+        answers; raises SolveFailed naming ``what`` if the plan fails or no worker
+        answers."""
+        failures = []
+        for i in self._order():
+            with self._lock:
+                self._busy[i] += 1
+            try:
+                result = self._solve_on(i, problem_msg, cancel)
+            except _WorkerUnavailable as error:
+                failures.append(f'{self.names[i]}: {error}')
+                continue
+            finally:
+                with self._lock:
+                    self._busy[i] -= 1
+            if not result.success:
+                raise SolveFailed(f'{what}: {result.message}')
+            return result
+        raise SolveFailed(f'{what}: no worker answered ({"; ".join(failures)})')
+
+    def _solve_on(self, i, problem_msg, cancel):
+        client = self.clients[i]
+        if not client.wait_for_server(timeout_sec=2.0):
+            raise _WorkerUnavailable('action server not available')
+        goal_future = client.send_goal_async(PlanTrajectoryAction.Goal(problem=problem_msg))
+        handle = _wait(goal_future, self.timeout_s, cancel)
+        if handle is None or not handle.accepted:
+            raise _WorkerUnavailable('goal not accepted')
+        result_future = handle.get_result_async()
+        try:
+            response = _wait(result_future, self.timeout_s, cancel)
+        except Canceled:
+            handle.cancel_goal_async()
+            raise
+        if response is None:
+            handle.cancel_goal_async()
+            raise _WorkerUnavailable(f'no result within {self.timeout_s:g} s')
+        return response.result
+
+
+class _WorkerUnavailable(Exception):
+    pass
+
+
+def _wait(future, timeout_s, cancel):
+    """The future's result, None after ``timeout_s``; raises Canceled when ``cancel()``."""
+    done = threading.Event()
+    future.add_done_callback(lambda _: done.set())
+    deadline = time.monotonic() + timeout_s
+    while not done.wait(0.05):
+        if cancel():
+            raise Canceled()
+        if time.monotonic() > deadline:
+            return None
+    return future.result()
+
+
+class RosSolver:
+    """``scheduling.build.TaskSolver`` over the workers' PlanTrajectory actions."""
+
+    def __init__(self, pool: WorkerPool, problem_msg, cancel):
+        self.pool = pool
+        self.problem_msg = problem_msg
+        self.cancel = cancel
+
+    def _request(self, objective, duration_mode, duration_s=0.0, warm=None):
+        msg = copy.deepcopy(self.problem_msg)
+        msg.objective, msg.duration_mode, msg.duration_s = objective, duration_mode, duration_s
+        msg.options.skip_baseline = True
+        msg.options.compute_duration_slope = duration_mode == ProblemMsg.DURATION_GIVEN
+        if warm is not None and warm.warm_start is not None:
+            k, coordinates, durations = warm.warm_start
+            msg.options.warm_start_interior_control_points = k
+            msg.options.warm_start_spline_coordinates = coordinates
+            msg.options.warm_start_sector_durations_s = durations
+        return msg
+
+    def _solve(self, msg, what) -> Solve:
+        plan = self.pool.solve(msg, what, self.cancel).plan
+        return Solve(plan.duration_s, plan.cost, plan.duration_slope,
+                     tuple(plan.sector_durations_s),
+                     (plan.interior_control_points, list(plan.spline_coordinates),
+                      list(plan.sector_durations_s)))
+
+    def minimum_time(self, problem):
+        return self._solve(self._request(ProblemMsg.TIME, ProblemMsg.DURATION_FREE),
+                           'minimum time (T1)')
+
+    def free_time(self, problem):
+        return self._solve(self._request(self.problem_msg.objective,
+                                         ProblemMsg.DURATION_FREE), 'free time (T2)')
+
+    def at_duration(self, problem, duration_s, warm):
+        return self._solve(self._request(self.problem_msg.objective,
+                                         ProblemMsg.DURATION_GIVEN, duration_s, warm),
+                           f'duration {duration_s:.4g} s')
+
+
+class CostModelNode(Node):
+    """Builds, caches and serves cost models."""
+
+    def __init__(self, **kwargs):
+        super().__init__('cost_model', **kwargs)
+        self.declare_parameter('robots', ['ur10'], ParameterDescriptor(
+            description='Robots the tasks may name (as for trajectory_service)'))
+        self.declare_parameter('workers', ['plan_trajectory'], ParameterDescriptor(
+            description='PlanTrajectory action names of the trajectory_service workers'))
+        self.declare_parameter('cache_path', '', ParameterDescriptor(
+            description='SQLite file of built models; empty: '
+                        '$ROS_HOME/energy_planner/cost_models.sqlite'))
+        self.declare_parameter('long_time_factor', DEFAULT_LONG_TIME_FACTOR,
+                               ParameterDescriptor(description='T4 = this x T2 when a goal '
+                                                               'gives no t_max_s'))
+        self.declare_parameter('value_weight', DEFAULT_VALUE_WEIGHT, ParameterDescriptor(
+            description='omega of the weighted least squares (values vs slopes)'))
+        self.declare_parameter('solve_timeout_s', 300.0, ParameterDescriptor(
+            description='How long one solve may take on a worker before the next is tried'))
+
+        self.robots = {}
+        for entry in self.get_parameter('robots').value:
+            path = Path(entry) if entry.endswith(('.yaml', '.yml')) else robot_config(entry)
+            robot = load_robot(path)
+            self.robots[robot.robot_id] = robot
+        cache_path = self.get_parameter('cache_path').value or str(default_cache_path())
+        self.cache = CostModelCache(cache_path)
+        self.long_time_factor = self.get_parameter('long_time_factor').value
+        self.value_weight = self.get_parameter('value_weight').value
+        self.defaults = conversions.RequestDefaults()
+
+        group = ReentrantCallbackGroup()
+        self.pool = WorkerPool(self, self.get_parameter('workers').value,
+                               self.get_parameter('solve_timeout_s').value, group)
+        self.publisher = self.create_publisher(CostModelMsg, 'cost_models', COST_MODELS_QOS)
+        self.create_service(GetCostModel, 'get_cost_model', self._on_get, callback_group=group)
+        self._action = ActionServer(
+            self, BuildCostModel, 'build_cost_model', execute_callback=self._on_build,
+            goal_callback=lambda goal: GoalResponse.ACCEPT,
+            cancel_callback=lambda goal: CancelResponse.ACCEPT, callback_group=group)
+        self.get_logger().info(f'cost models in {cache_path}; workers '
+                               f'{self.get_parameter("workers").value}')
+
+    def destroy_node(self):
+        self._action.destroy()
+        self.pool.destroy()
+        self.cache.close()
+        return super().destroy_node()
+
+    def _task(self, problem_msg, prefix='problem'):
+        """The core problem of a task message (its duration ignored) and its cache key."""
+        msg = copy.deepcopy(problem_msg)
+        msg.duration_mode = ProblemMsg.DURATION_FREE
+        problem = conversions.plan_request_from_msg(msg, self.robots, self.defaults,
+                                                    prefix).problem
+        if problem.objective is Objective.TIME:
+            raise InvalidRequestError(f'{prefix}.objective',
+                                                  'a cost model needs an energy objective')
+        return problem, cache_key(problem)
+
+    def _model_msg(self, key, model, metadata):
+        return conversions.cost_model_to_msg(
+            model, robot_id=metadata['robot_id'], task_id=metadata['task_id'], key=key,
+            objective=Objective(metadata['objective']), built_at_ns=metadata['built_at_ns'])
+
+    # --- service -------------------------------------------------------------------------
+
+    def _on_get(self, request, response):
+        try:
+            if request.problem.waypoints:
+                _, key = self._task(request.problem)
+            else:
+                keys = self.cache.find_task(request.task_id) if request.task_id else []
+                key = keys[0] if keys else None
+            model = self.cache.get(key) if key else None
+            if model is None:
+                response.error_code = ErrorCode(value=ErrorCode.NOT_BUILT)
+                response.message = (f'no cost model built for task {request.task_id!r}'
+                                    if not request.problem.waypoints else
+                                    f'no cost model built for this task (key {key})')
+                return response
+            response.model = self._model_msg(key, model, self.cache.get_metadata(key))
+            response.success = True
+            response.error_code = ErrorCode(value=ErrorCode.SUCCESS)
+            response.message = 'from cache'
+        except EnergyPlannerError as error:
+            response.error_code = ErrorCode(value=conversions.error_code(error))
+            response.message = str(error)
+        except Exception as error:  # the node keeps serving
+            self.get_logger().error(f'get_cost_model failed: {error!r}')
+            response.error_code = ErrorCode(value=ErrorCode.INTERNAL)
+            response.message = f'internal error: {error!r}'
+        return response
+
+    # --- action --------------------------------------------------------------------------
+
+    def _on_build(self, goal_handle):
+        goal = goal_handle.request
+        result = BuildCostModel.Result()
+
+        def finish(code, message):
+            result.error_code = ErrorCode(value=code)
+            result.message = message
+            result.success = code == ErrorCode.SUCCESS
+            if goal_handle.is_cancel_requested:
+                result.success = False
+                result.error_code = ErrorCode(value=ErrorCode.CANCELED)
+                goal_handle.canceled()
+            elif result.success:
+                goal_handle.succeed()
+            else:
+                goal_handle.abort()
+                self.get_logger().warning(f'build_cost_model {goal.task_id!r}: {message}')
+            return result
+
+        try:
+            problem, key = self._task(goal.problem)
+            for name, value in (('t_max_s', goal.t_max_s), ('value_weight', goal.value_weight)):
+                if not np.isfinite(value) or value < 0:
+                    raise InvalidRequestError(name, f'must be >= 0, got {value}')
+            if goal.value_weight > 1:
+                raise InvalidRequestError('value_weight', 'must be in [0, 1]')
+            cached = None if goal.rebuild else self.cache.get(key)
+            if cached is not None:
+                result.model = self._model_msg(key, cached, self.cache.get_metadata(key))
+                result.from_cache = True
+                return finish(ErrorCode.SUCCESS, 'from cache')
+
+            def progress(p: BuildProgress):
+                goal_handle.publish_feedback(BuildCostModel.Feedback(
+                    stage=p.stage, execution_time_s=float(p.execution_time_s),
+                    cost=float(p.cost), progress=p.stage / 4.0))
+
+            started = time.monotonic()
+            solver = RosSolver(self.pool, goal.problem, lambda: goal_handle.is_cancel_requested)
+            model = build_cost_model(problem, solver, t_max_s=goal.t_max_s or None,
+                                     long_time_factor=self.long_time_factor,
+                                     value_weight=goal.value_weight or self.value_weight,
+                                     progress=progress)
+            metadata = {'robot_id': problem.robot.robot_id, 'task_id': goal.task_id,
+                        'objective': problem.objective.value, 'built_at_ns': time.time_ns(),
+                        'build_time_s': time.monotonic() - started,
+                        'options': dataclasses.asdict(problem.options)}
+            self.cache.put(key, model, metadata)
+            result.model = self._model_msg(key, model, metadata)
+            self.publisher.publish(result.model)
+            self.get_logger().info(
+                f'built cost model {goal.task_id!r} in {metadata["build_time_s"]:.1f} s: '
+                f'T in [{model.t_min_s:.3f}, {model.t_max_s:.3f}] s, optimum at '
+                f'{model.t_opt_s:.3f} s, fit error {model.max_relative_error:.2%}')
+            return finish(ErrorCode.SUCCESS, 'built')
+        except Canceled:
+            return finish(ErrorCode.CANCELED, 'canceled')
+        except SolveFailed as error:
+            return finish(ErrorCode.INFEASIBLE if 'infeasible' in str(error) else
+                          ErrorCode.NOT_CONVERGED, f'build failed: {error}')
+        except EnergyPlannerError as error:
+            return finish(conversions.error_code(error), str(error))
+        except Exception as error:  # the node keeps serving
+            self.get_logger().error(f'build_cost_model failed: {error!r}')
+            return finish(ErrorCode.INTERNAL, f'internal error: {error!r}')
+
+
+def main(args=None):
+    rclpy.init(args=args)
+    node = None
+    try:
+        node = CostModelNode()
+        executor = MultiThreadedExecutor()
+        executor.add_node(node)
+        executor.spin()
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except ConfigError as error:
+        rclpy.logging.get_logger('cost_model').fatal(f'bad configuration: {error}')
+        raise SystemExit(1) from None
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+
+
+if __name__ == '__main__':
+    main()

@@ -1,0 +1,158 @@
+"""Building a task's cost model C*(T) from its optimizations at four execution times
+(thesis 4.3.3).
+
+    T₁  the minimum feasible time: the time-optimal solve with the same B-spline
+        parameterization and every limit, torque included (objective TIME)
+    T₂  argmin C*(T): the free-time solve
+    T₄  a long time: ``t_max_s``, or ``long_time_factor`` · T₂
+    T₃  (T₂ + T₄) / 2
+
+At each Tᵢ the cost C*(Tᵢ) comes from the energy-optimal solve at that given duration and
+its slope dC*/dT from the envelope theorem (``trajectory.sensitivity``); at an interior
+free-time optimum the slope is zero. Solves continue from each other (T₁ from the
+time-optimal motion, T₃ from T₂, T₄ from T₃; each also tries the default initial guess
+and keeps the better), so that the samples lie on one smooth branch of C*(T) rather than
+on whichever local minimum a cold start finds (the jagged curve of thesis Fig. 4.4).
+
+The solves themselves come from a ``TaskSolver``: in process (``LocalSolver``) or over ROS
+(the cost_model node asks trajectory_service).
+"""
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+from typing import Callable, Protocol
+
+import numpy as np
+
+from energy_planner.errors import InfeasibleError
+from energy_planner.scheduling.cost_model import (DEFAULT_VALUE_WEIGHT, CostModel,
+                                                  CostSample, ModelForm, fit)
+from energy_planner.trajectory.objective import Objective
+from energy_planner.trajectory.optimizer import plan
+from energy_planner.trajectory.problem import Duration, TrajectoryProblem
+from energy_planner.trajectory.sensitivity import duration_slope
+
+DEFAULT_LONG_TIME_FACTOR = 3.0
+# T₂ closer than this (relative) to T₁ means the free-time optimum sits at the minimum
+# time: its slope is not zero and must be computed.
+BOUNDARY_OPTIMUM = 0.01
+
+
+@dataclass(frozen=True)
+class Solve:
+    """One optimization as the builder sees it.
+
+    Attributes:
+        duration_s: The execution time.
+        cost: C*(duration) by the exact formulas.
+        slope: dC*/dT there (NaN when not computed).
+        sector_durations_s: How the time was split between sectors (thesis's T' = γT).
+        warm_start: Whatever the solver needs to start a neighbouring solve from this one.
+    """
+
+    duration_s: float
+    cost: float
+    slope: float
+    sector_durations_s: tuple
+    warm_start: object = None
+
+
+class SolveFailed(Exception):
+    """A solve of the build did not succeed; the message says which and why."""
+
+
+class TaskSolver(Protocol):
+    def minimum_time(self, problem: TrajectoryProblem) -> Solve: ...
+
+    def free_time(self, problem: TrajectoryProblem) -> Solve: ...
+
+    def at_duration(self, problem: TrajectoryProblem, duration_s: float,
+                    warm: Solve | None) -> Solve: ...
+
+
+@dataclass(frozen=True)
+class BuildProgress:
+    stage: int              # 1 … 4: Tᵢ just solved
+    execution_time_s: float
+    cost: float
+
+
+def build_cost_model(problem: TrajectoryProblem, solver: TaskSolver, *,
+                     t_max_s: float | None = None,
+                     long_time_factor: float = DEFAULT_LONG_TIME_FACTOR,
+                     value_weight: float = DEFAULT_VALUE_WEIGHT,
+                     progress: Callable[[BuildProgress], None] | None = None) -> CostModel:
+    """C*(T) of the task ``problem`` defines (its duration is ignored).
+
+    Raises:
+        SolveFailed: a solve failed (which one, and why).
+        InfeasibleError: ``t_max_s`` does not exceed the free-time optimum.
+    """
+    form = ModelForm.for_objective(problem.objective)
+
+    def report(stage, solve):
+        if progress is not None:
+            progress(BuildProgress(stage, solve.duration_s, solve.cost))
+
+    fastest = solver.minimum_time(problem)
+    t1 = solver.at_duration(problem, fastest.duration_s, fastest)
+    report(1, t1)
+    t2 = solver.free_time(problem)
+    if t2.duration_s < t1.duration_s * (1.0 + BOUNDARY_OPTIMUM):
+        t2 = solver.at_duration(problem, t2.duration_s, t2)
+    else:
+        t2 = dataclasses.replace(t2, slope=0.0)
+    report(2, t2)
+    t_long = t_max_s if t_max_s is not None else long_time_factor * t2.duration_s
+    if t_long <= t2.duration_s:
+        raise InfeasibleError('t_max_s', f'{t_long:.4g} s does not exceed the least-energy '
+                                         f'execution time {t2.duration_s:.4g} s')
+    t3 = solver.at_duration(problem, 0.5 * (t2.duration_s + t_long), t2)
+    report(3, t3)
+    t4 = solver.at_duration(problem, t_long, t3)
+    report(4, t4)
+    samples = [CostSample(s.duration_s, s.cost, s.slope) for s in (t1, t2, t3, t4)]
+    return fit(form, samples, value_weight=value_weight)
+
+
+class LocalSolver:
+    """Solves in this process with ``optimizer.plan``."""
+
+    def __init__(self, time_budget_s: float | None = None):
+        self.time_budget_s = time_budget_s
+
+    def _options(self, problem):
+        if self.time_budget_s is None:
+            return problem
+        options = dataclasses.replace(problem.options, time_budget_s=self.time_budget_s)
+        return dataclasses.replace(problem, options=options)
+
+    def _solve(self, problem, what, initial=None) -> Solve:
+        problem = self._options(problem)
+        result = plan(problem, initial=initial)
+        if not result.success:
+            raise SolveFailed(f'{what}: {result.status.value}: {result.message}')
+        slope = float('nan')
+        if problem.duration.value is not None and problem.objective is not Objective.TIME:
+            slope = duration_slope(problem, result.decision).slope
+        trajectory = result.trajectory
+        return Solve(trajectory.duration, result.cost, slope, tuple(trajectory.durations),
+                     (trajectory.reduced, trajectory.durations))
+
+    def minimum_time(self, problem):
+        timed = dataclasses.replace(problem, objective=Objective.TIME,
+                                    duration=Duration.free())
+        return self._solve(timed, 'minimum time (T1)')
+
+    def free_time(self, problem):
+        return self._solve(problem.with_duration(Duration.free()), 'free time (T2)')
+
+    def at_duration(self, problem, duration_s, warm):
+        fixed = problem.with_duration(Duration.given(duration_s))
+        initial = None
+        if warm is not None and warm.warm_start is not None:
+            reduced, durations = warm.warm_start
+            initial = [fixed.layout.warm_start(reduced, np.asarray(durations)),
+                       fixed.layout.initial_guess()]
+        return self._solve(fixed, f'duration {duration_s:.4g} s', initial)

@@ -1,0 +1,146 @@
+"""cost_model over real DDS, in-process, with a trajectory_service worker."""
+import numpy as np
+import pytest
+from energy_planner_msgs.action import BuildCostModel
+from energy_planner_msgs.msg import CostModel as CostModelMsg, ErrorCode, TrajectoryProblem, Waypoint
+from energy_planner_msgs.srv import GetCostModel
+from rclpy.action import ActionClient
+from rclpy.parameter import Parameter
+
+from energy_planner.nodes import conversions
+from energy_planner.nodes.cost_model import COST_MODELS_QOS, CostModelNode
+from energy_planner.nodes.trajectory_service import TrajectoryServiceNode
+from rostools import call, ros_session
+
+A = [0.0, -1.8, 1.6, -1.4, -1.57, 0.0]
+B = [1.4, -1.1, 0.9, -1.3, -1.57, 0.8]
+
+
+def task(**fields):
+    msg = TrajectoryProblem(robot_id='ur10', objective=TrajectoryProblem.EFFORT)
+    msg.waypoints = [Waypoint(positions=A), Waypoint(positions=B)]
+    msg.options.interior_control_points = 3
+    msg.options.quadrature_points = 12
+    for name, value in fields.items():
+        setattr(msg, name, value)
+    return msg
+
+
+@pytest.fixture(scope='module')
+def session(tmp_path_factory):
+    cache = tmp_path_factory.mktemp('cache') / 'models.sqlite'
+
+    def worker(context):
+        return TrajectoryServiceNode(context=context,
+                                     parameter_overrides=[Parameter('time_budget_s', value=30.0)])
+
+    def cost_model(context):
+        return CostModelNode(context=context,
+                             parameter_overrides=[Parameter('cache_path', value=str(cache))])
+    with ros_session(worker, cost_model) as (executor, client_node, _):
+        build = ActionClient(client_node, BuildCostModel, 'build_cost_model')
+        get = client_node.create_client(GetCostModel, 'get_cost_model')
+        published = []
+        client_node.create_subscription(CostModelMsg, 'cost_models', published.append,
+                                        COST_MODELS_QOS)
+        yield executor, build, get, published
+        build.destroy()
+
+
+def build(session, goal, timeout_s=120):
+    executor, client, _, _ = session
+    assert client.wait_for_server(timeout_sec=10)
+    feedback = []
+    sent = client.send_goal_async(goal, feedback_callback=lambda m: feedback.append(m.feedback))
+    executor.spin_until_future_complete(sent, timeout_sec=10)
+    result = sent.result().get_result_async()
+    executor.spin_until_future_complete(result, timeout_sec=timeout_s)
+    assert result.done(), 'no build result in time'
+    return result.result().result, feedback
+
+
+def test_build_feeds_back_four_stages_caches_and_publishes(session):
+    executor, _, get, published = session
+    answer, feedback = build(session, BuildCostModel.Goal(task_id='p1', problem=task()))
+    assert answer.success, answer.message
+    assert not answer.from_cache
+    assert [f.stage for f in feedback] == [1, 2, 3, 4]
+    model = answer.model
+    assert model.task_id == 'p1' and model.form == CostModelMsg.EFFORT_FORM
+    assert len(model.coefficients) == 3
+    times = model.sample_times_s
+    assert times[0] == pytest.approx(model.t_min_s) and times[-1] == pytest.approx(model.t_max_s)
+    assert times[0] <= times[1] < times[2] < times[3]
+    assert times[2] == pytest.approx(0.5 * (times[1] + times[3]))
+    assert times[3] == pytest.approx(3.0 * times[1])       # default long_time_factor
+    # T2 is the least-energy sample; the model reproduces its samples reasonably.
+    assert model.sample_costs[1] == min(model.sample_costs)
+    core = conversions.cost_model_from_msg(model)
+    np.testing.assert_allclose(core(np.array(times)), model.sample_costs,
+                               rtol=max(model.max_relative_error, 1e-9) + 1e-9)
+
+    again, feedback = build(session, BuildCostModel.Goal(task_id='p1', problem=task()))
+    assert again.success and again.from_cache and not feedback
+    assert list(again.model.coefficients) == list(model.coefficients)
+
+    response = call(executor, get, GetCostModel.Request(task_id='p1'))
+    assert response.success and list(response.model.coefficients) == list(model.coefficients)
+    response = call(executor, get, GetCostModel.Request(problem=task()))
+    assert response.success and response.model.key == model.key
+
+    deadline = 50
+    while not published and deadline:
+        executor.spin_once(timeout_sec=0.1)
+        deadline -= 1
+    assert published and published[-1].key == model.key
+
+
+def test_an_unbuilt_model_is_not_built(session):
+    executor, _, get, _ = session
+    response = call(executor, get, GetCostModel.Request(task_id='never-built'))
+    assert not response.success and response.error_code.value == ErrorCode.NOT_BUILT
+    other = task(objective=TrajectoryProblem.ENERGY_LOSS)
+    response = call(executor, get, GetCostModel.Request(problem=other))
+    assert response.error_code.value == ErrorCode.NOT_BUILT
+
+
+@pytest.mark.parametrize('mutate, code, field', [
+    (lambda m: setattr(m, 'robot_id', 'nobody'), ErrorCode.UNKNOWN_ROBOT, 'problem.robot_id'),
+    (lambda m: setattr(m, 'waypoints', m.waypoints[:1]), ErrorCode.INVALID_REQUEST,
+     'problem.waypoints'),
+    (lambda m: setattr(m, 'objective', TrajectoryProblem.TIME), ErrorCode.INVALID_REQUEST,
+     'problem.objective'),
+])
+def test_bad_build_requests(session, mutate, code, field):
+    msg = task()
+    mutate(msg)
+    answer, _ = build(session, BuildCostModel.Goal(task_id='bad', problem=msg))
+    assert not answer.success and answer.error_code.value == code, answer.message
+    assert field in answer.message
+
+
+@pytest.mark.parametrize('workers, succeeds', [
+    (['absent/plan_trajectory', 'plan_trajectory'], True),
+    (['absent/plan_trajectory'], False),
+])
+def test_a_missing_worker_is_skipped_and_no_worker_fails_the_build_by_name(tmp_path, workers,
+                                                                          succeeds):
+    cache = tmp_path / 'models.sqlite'
+
+    def worker(context):
+        return TrajectoryServiceNode(context=context)
+
+    def cost_model(context):
+        return CostModelNode(context=context, parameter_overrides=[
+            Parameter('cache_path', value=str(cache)), Parameter('workers', value=workers)])
+    with ros_session(worker, cost_model) as (executor, client_node, (_, node)):
+        client = ActionClient(client_node, BuildCostModel, 'build_cost_model')
+        try:
+            answer, _ = build((executor, client, None, None),
+                              BuildCostModel.Goal(task_id='p1', problem=task()))
+        finally:
+            client.destroy()
+        assert answer.success == succeeds, answer.message
+        if not succeeds:
+            assert 'minimum time (T1)' in answer.message and 'absent' in answer.message
+            assert len(node.cache) == 0          # nothing half-built is cached
