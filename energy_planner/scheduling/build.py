@@ -1,8 +1,11 @@
 """Building a task's cost model C*(T) from its optimizations at four execution times
 (thesis 4.3.3).
 
-    T₁  the minimum feasible time: the time-optimal solve with the same B-spline
-        parameterization and every limit, torque included (objective TIME)
+    T₁  just above the minimum feasible time T_min: the time-optimal solve with the same
+        B-spline parameterization and every limit, torque included (objective TIME),
+        gives T_min, and T₁ = (1 + T1_MARGIN) T_min. At T_min itself only the time-optimal
+        motion is feasible: C* has a vertical tangent there (on P3 it drops by 29% within
+        0.2% of T_min) and no multipliers exist for the envelope theorem.
     T₂  argmin C*(T): the free-time solve
     T₄  a long time: ``t_max_s``, or ``long_time_factor`` · T₂
     T₃  (T₂ + T₄) / 2
@@ -34,6 +37,7 @@ from energy_planner.trajectory.problem import Duration, TrajectoryProblem
 from energy_planner.trajectory.sensitivity import duration_slope
 
 DEFAULT_LONG_TIME_FACTOR = 3.0
+T1_MARGIN = 0.01
 # T₂ closer than this (relative) to T₁ means the free-time optimum sits at the minimum
 # time: its slope is not zero and must be computed.
 BOUNDARY_OPTIMUM = 0.01
@@ -96,7 +100,7 @@ def build_cost_model(problem: TrajectoryProblem, solver: TaskSolver, *,
             progress(BuildProgress(stage, solve.duration_s, solve.cost))
 
     fastest = solver.minimum_time(problem)
-    t1 = solver.at_duration(problem, fastest.duration_s, fastest)
+    t1 = solver.at_duration(problem, (1.0 + T1_MARGIN) * fastest.duration_s, fastest)
     report(1, t1)
     t2 = solver.free_time(problem)
     if t2.duration_s < t1.duration_s * (1.0 + BOUNDARY_OPTIMUM):

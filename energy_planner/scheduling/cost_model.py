@@ -13,8 +13,9 @@ weighted least squares of the thesis on values and slopes,
     G = {ω AᵀA + (1 − ω) A′ᵀA′}⁺ {ω Aᵀb + (1 − ω) A′ᵀb′},
 
 with A, A′ the basis functions and their derivatives at T_i, b the optimal costs and b′
-their slopes dC*/dT by the envelope theorem. Values and slopes are scaled to comparable
-magnitudes first (by the largest |b| and |b′|), so that ω means the same for any task.
+their slopes dC*/dT by the envelope theorem, in the thesis's units (seconds), unscaled:
+with costs of order 10²–10⁴ and times of order 1 s the values dominate the fit even at
+ω = 0.1, and the slopes decide the shape between samples.
 """
 from __future__ import annotations
 
@@ -127,13 +128,13 @@ def fit(form: ModelForm, samples, *, value_weight: float = DEFAULT_VALUE_WEIGHT)
     b = np.array([s.cost for s in samples])
     b_slope = np.array([s.slope for s in samples])
     a, a_slope = form.basis(t), form.basis_derivative(t)
-    value_scale = max(np.abs(b).max(), 1e-12)
-    slope_scale = max(np.abs(b_slope).max(), value_scale / t.max())
-    w_value = value_weight / value_scale ** 2
-    w_slope = (1.0 - value_weight) / slope_scale ** 2
-    normal = w_value * a.T @ a + w_slope * a_slope.T @ a_slope
-    rhs = w_value * a.T @ b + w_slope * a_slope.T @ b_slope
-    coefficients = np.linalg.pinv(normal) @ rhs
+    # The minimizer of the thesis's normal equations, computed from the stacked weighted
+    # system: forming AᵀA would square its condition number (the terms T⁻³ … T are
+    # nearly collinear over a short range of T). lstsq returns the minimum-norm solution,
+    # as the pseudo-inverse does.
+    stacked = np.vstack([np.sqrt(value_weight) * a, np.sqrt(1.0 - value_weight) * a_slope])
+    target = np.concatenate([np.sqrt(value_weight) * b, np.sqrt(1.0 - value_weight) * b_slope])
+    coefficients = np.linalg.lstsq(stacked, target, rcond=None)[0]
     fitted = a @ coefficients
     error = float(np.max(np.abs(fitted - b) / np.maximum(np.abs(b), 1e-12)))
     best = samples[int(np.argmin(b))]

@@ -50,11 +50,13 @@ REFINEMENT_POINTS = 6
 # Standard deviation of the displacement of interior control points in further starts.
 START_SPREAD_RAD = 0.5
 # Rows whose ratio exceeds 1 − this at the start of a solve enter the working set: torque
-# and position rows near their limit; velocity and acceleration hull rows of the sign the
-# motion has (the optimum often pushes them to their limits, far from where the initial
-# guess has them).
+# and position rows near their limit, and every velocity and acceleration hull row (the
+# optimum pushes many of them to their limits, far from where the initial guess has them;
+# leaving them out costs more solver restarts than their rows cost iterations).
 WORKING_MARGIN = 0.3
-WORKING_MARGIN_HULL = 1.0
+WORKING_MARGIN_HULL = np.inf
+# After a run, the rows within this of their limit join the working set.
+GROWTH_MARGIN = 0.03
 # A point counts as feasible when no row is violated by more than this.
 FEASIBILITY_TOLERANCE = 1e-6
 FTOL_REL = 1e-8
@@ -448,7 +450,7 @@ class TrajectoryOptimizer:
                     best_x, best_cost = candidate, ev.cost
                 x = candidate
             if candidate is None or reason in ('canceled', 'time budget reached') or \
-                    not self.set_working_set(x, WORKING_MARGIN / 10):
+                    not self.set_working_set(x, GROWTH_MARGIN):
                 return best_x, reason
 
     def _solve_working_set(self, x0, deadline, feedback, cancel, counter):
@@ -610,8 +612,10 @@ def plan(problem: TrajectoryProblem, *, initial=None,
             return finish(Status.TIMEOUT, f'no feasible point within the time budget of '
                                           f'{problem.options.time_budget_s:g} s', None,
                           termination)
-        return finish(Status.INFEASIBLE if 'roundoff' not in termination else
-                      Status.NOT_CONVERGED,
+        if termination.startswith(('roundoff', 'solver failure')):
+            return finish(Status.NOT_CONVERGED, f'the solver stopped without a feasible point '
+                                                f'({termination})', None, termination)
+        return finish(Status.INFEASIBLE,
                       f'no trajectory satisfies every limit (solver: {termination})', None,
                       termination)
     if termination == 'canceled' and best is None:

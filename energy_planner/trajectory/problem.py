@@ -35,7 +35,7 @@ from energy_planner.trajectory.spline import BOUNDARY_ROWS, SectorSpline
 
 # Free interior control points per sector and joint; chosen by the study in
 # docs/BENCHMARKS.md ("control points").
-DEFAULT_INTERIOR_CONTROL_POINTS = 4
+DEFAULT_INTERIOR_CONTROL_POINTS = 5
 DEFAULT_HULL_REFINEMENT = 2
 MIN_SECTOR_DURATION_S = 0.01
 MAX_SECTOR_DURATION_S = 1000.0

@@ -1,0 +1,188 @@
+"""Helpers shared by the benchmark sections (``bench/<name>.py``): where the reference
+problems live, progress lines, timing summaries, the machine line, markdown tables and
+JSON output.
+
+Nothing here knows about a particular section.
+"""
+from __future__ import annotations
+
+import json
+import math
+import os
+import platform
+import statistics
+import time
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[1]
+PROBLEMS_ENV = 'ENERGY_PLANNER_PROBLEMS'
+# The shared reference benchmark beside the repository (…/shared/bench/problems.yaml).
+DEFAULT_PROBLEMS = Path(__file__).resolve().parents[1].parent / 'shared' / 'bench' / \
+    'problems.yaml'
+
+_STARTED = time.monotonic()
+
+
+class BenchmarkError(RuntimeError):
+    """A benchmark cannot run (missing input); the message says what to do."""
+
+
+def problems_path() -> Path:
+    """The reference problem file: ``$ENERGY_PLANNER_PROBLEMS`` if set, else the shared
+    benchmark's ``problems.yaml``.
+
+    Raises:
+        BenchmarkError: the file does not exist.
+    """
+    override = os.environ.get(PROBLEMS_ENV)
+    path = Path(override).expanduser() if override else DEFAULT_PROBLEMS
+    if not path.is_file():
+        origin = f'${PROBLEMS_ENV}' if override else 'the default location'
+        raise BenchmarkError(
+            f'reference problems not found at {path} ({origin}); the benchmark reads them '
+            f'from the shared benchmark (…/shared/bench/problems.yaml beside the repository) '
+            f'— set {PROBLEMS_ENV}=/path/to/problems.yaml to point elsewhere')
+    return path
+
+
+def progress(message: str) -> None:
+    """One progress line on stdout, stamped with the time since the benchmark started."""
+    elapsed = time.monotonic() - _STARTED
+    print(f'[{int(elapsed // 60):3d}:{elapsed % 60:04.1f}] {message}', flush=True)
+
+
+def summary(values) -> dict:
+    """Median, min and max of a list of numbers (NaNs dropped), and the count."""
+    finite = [float(v) for v in values if v is not None and math.isfinite(v)]
+    if not finite:
+        return {'median': math.nan, 'min': math.nan, 'max': math.nan, 'n': 0}
+    return {'median': statistics.median(finite), 'min': min(finite), 'max': max(finite),
+            'n': len(finite)}
+
+
+def relative_difference(value: float, reference: float) -> float:
+    """(value − reference) / |reference|; NaN if either is missing."""
+    if not (math.isfinite(value) and math.isfinite(reference)) or reference == 0:
+        return math.nan
+    return (value - reference) / abs(reference)
+
+
+def machine() -> dict:
+    """What the figures were measured on."""
+    cpu = 'unknown'
+    try:
+        for line in Path('/proc/cpuinfo').read_text().splitlines():
+            if line.startswith('model name'):
+                cpu = line.split(':', 1)[1].strip()
+                break
+    except OSError:
+        pass
+    try:
+        nproc = len(os.sched_getaffinity(0))
+    except AttributeError:
+        nproc = os.cpu_count()
+    versions = {'python': platform.python_version()}
+    for name, module in (('numpy', 'numpy'), ('pinocchio', 'pinocchio'), ('nlopt', 'nlopt'),
+                         ('ruckig', 'ruckig')):
+        versions[name] = _version(module)
+    try:
+        load = os.getloadavg()[0]
+    except OSError:
+        load = math.nan
+    return {'nproc': nproc, 'cpu': cpu, 'versions': versions, 'load_average_1min': load,
+            'platform': platform.platform()}
+
+
+def _version(module: str) -> str:
+    try:
+        from importlib import metadata
+        names = {'pinocchio': 'pin'}
+        try:
+            return metadata.version(names.get(module, module))
+        except metadata.PackageNotFoundError:
+            pass
+        imported = __import__(module)
+        return str(getattr(imported, '__version__', 'unknown'))
+    except Exception:            # a version string is not worth failing the benchmark for
+        return 'unknown'
+
+
+def machine_line(info: dict) -> str:
+    """The machine as one markdown line."""
+    v = info['versions']
+    return (f'Machine: {info["nproc"]} CPUs (nproc), {info["cpu"]}; Python {v["python"]}, '
+            f'numpy {v["numpy"]}, pinocchio {v["pinocchio"]}, nlopt {v["nlopt"]}, '
+            f'ruckig {v["ruckig"]}; 1-min load average at start '
+            f'{info["load_average_1min"]:.2f} (shared machine: timings are noisy).')
+
+
+def fmt(value, digits: int = 4) -> str:
+    """A number for a table: significant digits, '—' for missing."""
+    if value is None:
+        return '—'
+    if isinstance(value, bool):
+        return 'yes' if value else 'no'
+    if isinstance(value, int):
+        return str(value)
+    if isinstance(value, float):
+        if not math.isfinite(value):
+            return '—'
+        if value != 0 and (abs(value) >= 10 ** (digits + 2) or abs(value) < 1e-3):
+            return f'{value:.{max(digits - 1, 1)}e}'
+        return f'{value:.{digits}g}'
+    return str(value)
+
+
+def ms(seconds: float) -> str:
+    """Seconds as milliseconds for a table."""
+    if seconds is None or not math.isfinite(seconds):
+        return '—'
+    value = seconds * 1e3
+    return f'{value:.3g}' if value < 10 else f'{value:.1f}'
+
+
+def table(headers, rows) -> str:
+    """A markdown table; cells are already strings (a '|' in one is escaped)."""
+    def cell(value):
+        return str(value).replace('|', '\\|')
+
+    lines = ['| ' + ' | '.join(cell(h) for h in headers) + ' |',
+             '|' + '|'.join('---' for _ in headers) + '|']
+    lines += ['| ' + ' | '.join(cell(c) for c in row) + ' |' for row in rows]
+    return '\n'.join(lines)
+
+
+def display_path(path: Path) -> str:
+    """``path`` relative to the repository when it is beside or inside it."""
+    path = Path(path).resolve()
+    try:
+        return os.path.relpath(path, REPO) if path.is_relative_to(REPO.parent) else str(path)
+    except ValueError:
+        return str(path)
+
+
+def jsonable(value):
+    """``value`` with numpy scalars/arrays as Python numbers/lists and NaN/inf as None,
+    so that the file is strict JSON."""
+    try:
+        import numpy as np
+    except ImportError:              # pragma: no cover
+        np = None
+    if isinstance(value, dict):
+        return {str(k): jsonable(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [jsonable(v) for v in value]
+    if np is not None and isinstance(value, np.ndarray):
+        return jsonable(value.tolist())
+    if np is not None and isinstance(value, np.generic):
+        return jsonable(value.item())
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    if isinstance(value, Path):
+        return str(value)
+    return value
+
+
+def write_json(path: Path, data: dict) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(jsonable(data), indent=2, allow_nan=False) + '\n')
