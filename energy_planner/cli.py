@@ -149,6 +149,30 @@ def _parser() -> argparse.ArgumentParser:
                       help='skip the Ruckig time-optimal comparison')
     plan.set_defaults(run=_run_plan)
 
+    cost = commands.add_parser(
+        'cost-model', parents=[verbose], help='build the cost model C*(T) of a problem',
+        description='Build the optimal energy of a problem as a function of its execution '
+                    'time (four optimizations and a fit, thesis 4.3.3) and print it.')
+    cost.add_argument('file', type=Path, metavar='FILE.yaml', help='problem file')
+    cost.add_argument('--id', required=True, dest='problem_id', metavar='ID',
+                      help='problem id within the file (its duration is ignored)')
+    cost.add_argument('--control-points', type=int, default=defaults.interior_control_points,
+                      metavar='K', help='free control points per sector and joint')
+    cost.add_argument('--quadrature-points', type=int, default=defaults.quadrature_points,
+                      metavar='N', help='Gauss-Legendre points per sector')
+    cost.add_argument('--time-budget', type=float, default=defaults.time_budget_s,
+                      metavar='S', help='budget of each optimization [s]')
+    cost.add_argument('--t-max', type=_positive_seconds, default=None, metavar='S',
+                      help='T4, the end of the fitted range (default: 3 x T2)')
+    cost.add_argument('--weight', type=float, default=None, metavar='W',
+                      help='omega, the weight of values against slopes in the fit')
+    cost.add_argument('--sweep', type=int, default=0, metavar='N',
+                      help='also optimize directly at N times over [T1, T4] and compare')
+    cost.add_argument('--cache', type=Path, default=None, metavar='FILE.sqlite',
+                      help='take the model from, and store it in, this cost-model cache')
+    cost.add_argument('--plot', type=Path, metavar='FILE.png', help='draw C*(T)')
+    cost.set_defaults(run=_run_cost_model)
+
     demo = commands.add_parser('demo', parents=[verbose], help='run the demo',
                                description='Run the demo (energy_planner.nodes.demo).')
     demo.add_argument('--out', type=Path, default=Path('out'), metavar='DIR',
@@ -176,12 +200,9 @@ def _positive_seconds(text: str) -> float:
 
 # --- plan ------------------------------------------------------------------------------
 
-def _run_plan(args) -> int:
-    # The core is imported here so that `energy-planner --help` stays quick.
+def _problem_spec(args):
+    """The problem ``--id`` of the problem file ``file``."""
     from energy_planner.problem_file import load_problem_file
-    from energy_planner.trajectory.comparison import compare
-    from energy_planner.trajectory.optimizer import plan
-
     try:
         problem_file = load_problem_file(args.file)
     except (KeyError, TypeError, ValueError, AttributeError) as error:
@@ -196,6 +217,15 @@ def _run_plan(args) -> int:
         available = ', '.join(problem_file.problems) or '(none)'
         raise InvalidRequestError('--id', f'unknown problem id {args.problem_id!r} in '
                                           f'{args.file}; available: {available}')
+    return spec
+
+
+def _run_plan(args) -> int:
+    # The core is imported here so that `energy-planner --help` stays quick.
+    from energy_planner.trajectory.comparison import compare
+    from energy_planner.trajectory.optimizer import plan
+
+    spec = _problem_spec(args)
     options = SolverOptions(interior_control_points=args.control_points,
                             quadrature_points=args.quadrature_points,
                             time_budget_s=args.time_budget)
@@ -252,24 +282,16 @@ def _write(path: Path, write) -> None:
 
 
 def sample_times(duration: float, period: float) -> np.ndarray:
-    """t_i = i · period while t_i < duration, then ``duration`` itself, shape (N,), N ≥ 2.
-
-    A last step shorter than a billionth of the period is merged into the one before it
-    (so that t stays strictly increasing despite rounding).
+    """``evaluate.periodic_grid``, refusing more than MAX_SAMPLES samples.
 
     Raises:
         InvalidRequestError: if there would be more than MAX_SAMPLES samples.
     """
-    if not (math.isfinite(duration) and duration > 0):
-        raise ValueError(f'duration must be finite and > 0, got {duration}')
-    steps = duration / period
-    if steps > MAX_SAMPLES:
+    from energy_planner.trajectory.evaluate import periodic_grid
+    if duration / period > MAX_SAMPLES:
         raise InvalidRequestError('--sample-period', f'{period:g} s gives more than '
                                                      f'{MAX_SAMPLES} samples over {duration:g} s')
-    n = max(int(math.ceil(steps - 1e-9)), 1)   # steps, the last one possibly short
-    t = np.arange(n + 1) * period
-    t[-1] = duration
-    return t
+    return periodic_grid(duration, period)
 
 
 def result_document(problem_id: str, result, comparison, samples, tau) -> dict:
@@ -358,6 +380,72 @@ def _ratio(ours: float, theirs: float) -> str:
     if math.isfinite(ours) and math.isfinite(theirs) and theirs > 0:
         return f'{ours / theirs:.3f}'
     return 'n/a'
+
+
+# --- cost model -------------------------------------------------------------------------
+
+def _run_cost_model(args) -> int:
+    from energy_planner.scheduling.build import LocalSolver, SolveFailed, build_cost_model
+    from energy_planner.scheduling.cache import CostModelCache
+    from energy_planner.scheduling.cost_model import DEFAULT_VALUE_WEIGHT
+    from energy_planner.scheduling.task import cache_key
+    from energy_planner.trajectory.optimizer import plan
+
+    spec = _problem_spec(args)
+    options = SolverOptions(interior_control_points=args.control_points,
+                            quadrature_points=args.quadrature_points,
+                            time_budget_s=args.time_budget)
+    problem = spec.problem(options, Duration.free())
+    key = cache_key(problem)
+    cache = CostModelCache(args.cache) if args.cache is not None else None
+    model = cache.get(key) if cache is not None else None
+    if model is not None:
+        print(f'{spec.problem_id}: from cache {args.cache} ({key})')
+    else:
+        def progress(p):
+            print(f'  T{p.stage} = {p.execution_time_s:.4f} s: C* = {p.cost:.6g}', flush=True)
+        try:
+            model = build_cost_model(problem, LocalSolver(), t_max_s=args.t_max,
+                                     value_weight=args.weight if args.weight is not None
+                                     else DEFAULT_VALUE_WEIGHT, progress=progress)
+        except SolveFailed as error:
+            print(f'{spec.problem_id}: build failed: {error}')
+            return EXIT_PLAN_FAILED
+        if cache is not None:
+            cache.put(key, model, {'task_id': spec.problem_id, 'robot_id': problem.robot.robot_id,
+                                   'objective': problem.objective.value})
+    unit = COST_UNITS.get(problem.objective.value, '')
+    terms = ' + '.join(f'{g:.6g}·T^{p}' for g, p in zip(model.coefficients, model.form.powers))
+    print(f'{spec.problem_id}: C*(T) = {terms}  [{unit}]')
+    print(f'  range [T1, T4] = [{model.t_min_s:.4f}, {model.t_max_s:.4f}] s, least energy at '
+          f'T2 = {model.t_opt_s:.4f} s; fit error at the samples {model.max_relative_error:.2%}')
+    sweep = []
+    if args.sweep:
+        previous = None
+        for t in np.linspace(model.t_min_s, model.t_max_s, args.sweep):
+            fixed = spec.problem(options, Duration.given(float(t)))
+            initial = None if previous is None else [
+                fixed.layout.warm_start(previous.trajectory.reduced, previous.trajectory.durations),
+                fixed.layout.initial_guess()]
+            result = plan(fixed, initial=initial)
+            if result.success:
+                previous = result
+                sweep.append((float(t), result.cost))
+                print(f'  T = {t:.4f} s: optimized {result.cost:.6g}, model {model(t):.6g} '
+                      f'({model(t) / result.cost - 1:+.2%})')
+            else:
+                print(f'  T = {t:.4f} s: {result.status.value}: {result.message}')
+        if sweep:
+            worst = max(abs(model(t) / c - 1) for t, c in sweep)
+            print(f'  largest relative error over the sweep: {worst:.2%}')
+    if args.plot is not None:
+        from energy_planner.plots import plot_cost_model
+        _write(args.plot, lambda path: plot_cost_model(
+            model, path, sweep=sweep, unit=unit,
+            title=f'{spec.problem_id}: {problem.objective.value}'))
+    if cache is not None:
+        cache.close()
+    return EXIT_SUCCESS
 
 
 # --- demo ---------------------------------------------------------------------------------

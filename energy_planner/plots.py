@@ -1,4 +1,4 @@
-"""Figures of a planned trajectory (thesis Fig. 3.6 and 3.8).
+"""Figures: a planned trajectory (thesis Fig. 3.6 and 3.8) and a cost model (Fig. 4.4).
 
 Rendered off-screen with matplotlib's Agg canvas on a ``Figure`` of its own: no pyplot,
 so no display is needed, the caller's pyplot backend and open figures are left alone,
@@ -9,6 +9,8 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
 
 from energy_planner.robot import Robot
 from energy_planner.trajectory.evaluate import SampledTrajectory
@@ -38,8 +40,6 @@ def plot_trajectory(robot: Robot, samples: SampledTrajectory, tau: np.ndarray,
     Raises:
         ValueError: if the shapes do not agree with the robot.
     """
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.figure import Figure
 
     tau = np.asarray(tau, dtype=float)
     if samples.dof != robot.dof:
@@ -73,6 +73,45 @@ def plot_trajectory(robot: Robot, samples: SampledTrajectory, tau: np.ndarray,
     figure.legend(handles, labels, loc='outside right upper', title='joint (-- limits)')
     if title:
         figure.suptitle(title)
+    path = Path(path)
+    figure.savefig(path, dpi=100)
+    return path
+
+
+def plot_cost_model(model, path: str | Path, *, sweep=(), unit: str = '',
+                    title: str = '') -> Path:
+    """Save C*(T) of a cost model (thesis Fig. 4.4): the fitted curve over [T₁, T₄] and
+    a little beyond, its four samples with their slopes, T₁ and T₄ dashed, and optionally
+    directly optimized points ``sweep`` = [(T, C*), …] for comparison.
+
+    Returns:
+        ``path`` as a Path.
+    """
+    figure = Figure(figsize=(8.0, 5.0), layout='constrained')
+    FigureCanvasAgg(figure)
+    ax = figure.subplots()
+    span = model.t_max_s - model.t_min_s
+    t = np.linspace(model.t_min_s, model.t_max_s + 0.15 * span, 300)
+    ax.plot(t, model(t), color='C3', label='fitted C*(T)')
+    for sample in model.samples:
+        half = 0.04 * span
+        ax.plot([sample.time_s - half, sample.time_s + half],
+                [sample.cost - half * sample.slope, sample.cost + half * sample.slope],
+                color='k', linewidth=1.0)
+    ax.plot([s.time_s for s in model.samples], [s.cost for s in model.samples], 'ko',
+            label='optimized samples T1…T4 (with slopes)')
+    if len(sweep):
+        sweep = np.asarray(sweep, dtype=float)
+        ax.plot(sweep[:, 0], sweep[:, 1], 'o', color='C0', markersize=4,
+                label='optimized directly')
+    for bound in (model.t_min_s, model.t_max_s):
+        ax.axvline(bound, color='0.4', linestyle='--', linewidth=0.8)
+    ax.set_xlabel('execution time T [s]')
+    ax.set_ylabel(f'C*(T) [{unit}]' if unit else 'C*(T)')
+    ax.grid(True, alpha=0.3)
+    ax.legend()
+    if title:
+        ax.set_title(title)
     path = Path(path)
     figure.savefig(path, dpi=100)
     return path

@@ -66,10 +66,9 @@ def test_joint_trajectory_round_trip(ur10):
     np.testing.assert_array_equal(back_tau, tau)
 
 
-def test_output_times_end_on_the_duration():
-    times = conversions.output_times(1.0, 0.3)
-    np.testing.assert_allclose(times, [0.0, 0.3, 0.6, 0.9, 1.0])
-    np.testing.assert_allclose(conversions.output_times(0.9, 0.3), [0.0, 0.3, 0.6, 0.9])
+def test_periodic_grid_ends_on_the_duration():
+    np.testing.assert_allclose(evaluate.periodic_grid(1.0, 0.3), [0.0, 0.3, 0.6, 0.9, 1.0])
+    np.testing.assert_allclose(evaluate.periodic_grid(0.9, 0.3), [0.0, 0.3, 0.6, 0.9])
 
 
 def test_task_space_waypoint_resolves_through_ik(ur10):

@@ -306,16 +306,6 @@ def joint_trajectory_msg(robot: Robot, samples: evaluate.SampledTrajectory,
     return msg
 
 
-def output_times(duration: float, period: float) -> np.ndarray:
-    """Sample times 0, period, 2·period, … and the end, shape (N,)."""
-    times = np.arange(0.0, duration, period)
-    if duration - times[-1] > 1e-9:
-        times = np.append(times, duration)
-    else:
-        times[-1] = duration
-    return times
-
-
 def plan_to_msg(result: PlanResult, sample_period_s: float,
                 comparison: BaselineComparison | None,
                 duration_slope: float = math.nan) -> TrajectoryPlan:
@@ -329,7 +319,7 @@ def plan_to_msg(result: PlanResult, sample_period_s: float,
     msg.duration_s = float(result.duration)
     if result.trajectory is not None:
         trajectory = result.trajectory
-        samples = trajectory.sample(output_times(trajectory.duration, sample_period_s))
+        samples = trajectory.sample(evaluate.periodic_grid(trajectory.duration, sample_period_s))
         tau = evaluate.joint_torques(result.robot, samples.q, samples.qd, samples.qdd)
         msg.trajectory = joint_trajectory_msg(result.robot, samples, tau)
         msg.waypoint_times_s = trajectory.waypoint_times.tolist()

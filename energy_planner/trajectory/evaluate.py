@@ -97,6 +97,22 @@ def uniform_grid(duration: float, n: int = REFEREE_SAMPLES) -> np.ndarray:
     return np.linspace(0.0, float(duration), int(n))
 
 
+def periodic_grid(duration: float, period: float) -> np.ndarray:
+    """t_i = i · period while t_i < duration, then ``duration`` itself, shape (N,), N ≥ 2.
+
+    A last step shorter than a billionth of the period is merged into the one before it
+    (so that t stays strictly increasing despite rounding).
+    """
+    if not (np.isfinite(duration) and duration > 0):
+        raise ValueError(f'duration must be finite and > 0, got {duration}')
+    if not (np.isfinite(period) and period > 0):
+        raise ValueError(f'period must be finite and > 0, got {period}')
+    n = max(int(np.ceil(duration / period - 1e-9)), 1)   # steps, the last one possibly short
+    t = np.arange(n + 1) * period
+    t[-1] = duration
+    return t
+
+
 def joint_torques(robot: Robot, q: np.ndarray, qd: np.ndarray,
                   qdd: np.ndarray) -> np.ndarray:
     """Inverse dynamics τ = M(q) q̈ + C(q, q̇) q̇ + g(q) at every sample, shape (N, dof).

@@ -1,0 +1,194 @@
+"""The cost model C*(T) (thesis 4.3.3): fit, build sequence, task keys, envelope slopes."""
+import dataclasses
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from energy_planner.errors import InfeasibleError
+from energy_planner.robot import Payload
+from energy_planner.scheduling import build
+from energy_planner.scheduling.build import LocalSolver, Solve, SolveFailed, build_cost_model
+from energy_planner.scheduling.cost_model import CostModel, CostSample, ModelForm, fit
+from energy_planner.scheduling.task import cache_key, task_hash
+from energy_planner.trajectory.objective import Objective
+from energy_planner.trajectory.optimizer import plan
+from energy_planner.trajectory.problem import Duration, SolverOptions, TrajectoryProblem, Waypoint
+from energy_planner.trajectory.sensitivity import duration_slope
+
+A = np.array([0.0, -1.8, 1.6, -1.4, -1.57, 0.0])
+B = np.array([1.4, -1.1, 0.9, -1.3, -1.57, 0.8])
+SMALL = SolverOptions(interior_control_points=3, quadrature_points=12)
+
+
+@pytest.mark.parametrize('form', list(ModelForm))
+@pytest.mark.parametrize('weight', [0.05, 0.5, 1.0])
+def test_fit_recovers_a_curve_of_its_own_form(form, weight):
+    rng = np.random.default_rng(4)
+    truth = rng.uniform(0.5, 5.0, len(form.powers))
+    times = np.array([1.1, 1.6, 2.6, 3.6])
+    samples = [CostSample(t, (form.basis(t) @ truth)[0], (form.basis_derivative(t) @ truth)[0])
+               for t in times]
+    model = fit(form, samples, value_weight=weight)
+    assert model.max_relative_error < 1e-9
+    if weight == 1.0 and len(truth) > len(times):
+        return          # values alone leave five coefficients underdetermined
+    np.testing.assert_allclose(model.coefficients, truth, rtol=1e-6)
+    grid = np.linspace(1.1, 3.6, 50)
+    np.testing.assert_allclose(model(grid), form.basis(grid) @ truth, rtol=1e-7)
+    np.testing.assert_allclose(model.slope(grid), form.basis_derivative(grid) @ truth,
+                               rtol=1e-6)
+
+
+def test_basis_derivative_is_the_derivative_of_the_basis():
+    for form in ModelForm:
+        t, h = np.array([0.7, 1.3, 4.0]), 1e-6
+        numeric = (form.basis(t + h) - form.basis(t - h)) / (2 * h)
+        np.testing.assert_allclose(form.basis_derivative(t), numeric, rtol=1e-7)
+
+
+def test_model_serializes_losslessly():
+    samples = (CostSample(1.0, 5.0, -2.0), CostSample(2.0, 4.0, 0.0), CostSample(3.0, 4.5, 1.0))
+    model = fit(ModelForm.EFFORT, samples)
+    back = CostModel.from_dict(json.loads(json.dumps(model.to_dict())))
+    np.testing.assert_array_equal(back.coefficients, model.coefficients)
+    assert back.samples == model.samples and back.form is model.form
+    assert (back.t_min_s, back.t_opt_s, back.t_max_s) == (1.0, 2.0, 3.0)
+
+
+class CurveSolver:
+    """A TaskSolver on a known convex C*(T) = 8/T³ + 2T with minimum time 1."""
+
+    t_min = 1.0
+
+    def __init__(self):
+        self.calls = []
+
+    def cost(self, t):
+        return 8.0 / t ** 3 + 2.0 * t
+
+    def slope(self, t):
+        return -24.0 / t ** 4 + 2.0
+
+    def minimum_time(self, problem):
+        self.calls.append(('minimum_time', None))
+        return Solve(self.t_min, self.t_min, float('nan'), (self.t_min,), 'fastest')
+
+    def free_time(self, problem):
+        self.calls.append(('free_time', None))
+        t = 12.0 ** 0.25                      # where the slope vanishes
+        return Solve(t, self.cost(t), float('nan'), (t,), 'free')
+
+    def at_duration(self, problem, t, warm):
+        self.calls.append(('at_duration', t, warm.warm_start))
+        return Solve(t, self.cost(t), self.slope(t), (t,), f'at {t:.3f}')
+
+
+def test_build_samples_the_four_times_with_continuation(ur10):
+    problem = TrajectoryProblem(ur10, (Waypoint(A), Waypoint(B)), options=SMALL)
+    solver = CurveSolver()
+    stages = []
+    model = build_cost_model(problem, solver, progress=stages.append)
+    t2 = 12.0 ** 0.25
+    times = [s.time_s for s in model.samples]
+    np.testing.assert_allclose(times, [1.0 + build.T1_MARGIN, t2, 2.0 * t2, 3.0 * t2])
+    assert [p.stage for p in stages] == [1, 2, 3, 4]
+    assert model.samples[1].slope == 0.0                    # interior free-time optimum
+    # T1 continues from the time-optimal solve, T3 from T2, T4 from T3.
+    warm = [c[2] for c in solver.calls if c[0] == 'at_duration']
+    assert warm == ['fastest', 'free', f'at {2 * t2:.3f}']
+    grid = np.linspace(times[0], times[-1], 40)
+    np.testing.assert_allclose(model(grid), solver.cost(grid), rtol=0.03)
+    assert model.form is ModelForm.EFFORT
+
+
+def test_a_free_time_optimum_at_the_minimum_time_gets_its_slope_computed(ur10):
+    problem = TrajectoryProblem(ur10, (Waypoint(A), Waypoint(B)), options=SMALL)
+    solver = CurveSolver()
+    solver.free_time = lambda p: Solve(1.0, solver.cost(1.0), float('nan'), (1.0,), 'free')
+    model = build_cost_model(problem, solver)
+    assert model.samples[1].slope == pytest.approx(solver.slope(1.0))
+
+
+def test_build_errors_name_the_cause(ur10):
+    problem = TrajectoryProblem(ur10, (Waypoint(A), Waypoint(B)), options=SMALL)
+    with pytest.raises(InfeasibleError, match='t_max_s'):
+        build_cost_model(problem, CurveSolver(), t_max_s=1.2)
+
+    class Failing(CurveSolver):
+        def free_time(self, problem):
+            raise SolveFailed('free time (T2): infeasible: no')
+    with pytest.raises(SolveFailed, match='free time'):
+        build_cost_model(problem, Failing())
+    with pytest.raises(ValueError):
+        build_cost_model(dataclasses.replace(problem, objective=Objective.TIME,
+                                             duration=Duration.free()), CurveSolver())
+
+
+def test_task_keys_ignore_duration_and_noise_but_not_the_task(ur10):
+    base = TrajectoryProblem(ur10, (Waypoint(A), Waypoint(B)), duration=Duration.given(2.0))
+    noisy = TrajectoryProblem(ur10, (Waypoint(A + 1e-12), Waypoint(B - 1e-12)),
+                              duration=Duration.free())
+    assert cache_key(base) == cache_key(noisy) and task_hash(base) == task_hash(noisy)
+    moved = TrajectoryProblem(ur10, (Waypoint(A), Waypoint(B + 1e-6)))
+    loaded = TrajectoryProblem(ur10.with_payload(Payload(2.0)), (Waypoint(A), Waypoint(B)))
+    lossy = TrajectoryProblem(ur10, (Waypoint(A), Waypoint(B)), Objective.ENERGY_LOSS)
+    finer = TrajectoryProblem(ur10, (Waypoint(A), Waypoint(B)), options=SMALL)
+    keys = {cache_key(p) for p in (base, moved, loaded, lossy, finer)}
+    assert len(keys) == 5
+    assert task_hash(finer) == task_hash(base)               # solver settings: key only
+
+
+@pytest.mark.parametrize('objective, duration', [(Objective.EFFORT, 2.0),
+                                                 (Objective.ENERGY_LOSS, 1.8)])
+def test_envelope_slope_matches_warm_started_differences(ur10, objective, duration):
+    def solve(t, initial=None):
+        problem = TrajectoryProblem(ur10, (Waypoint(A), Waypoint(B)), objective,
+                                    Duration.given(t), SMALL)
+        start = None if initial is None else [problem.layout.warm_start(
+            initial.trajectory.reduced, initial.trajectory.durations)]
+        return problem, plan(problem, initial=start)
+    problem, result = solve(duration)
+    assert result.success, result.message
+    sensitivity = duration_slope(problem, result.decision)
+    h = 0.01
+    _, up = solve(duration + h, result)
+    _, down = solve(duration - h, result)
+    numeric = (up.cost - down.cost) / (2 * h)
+    # The reported costs are exact; the slope is of the optimizer's (smoothed) objective.
+    assert sensitivity.slope == pytest.approx(numeric, rel=0.05, abs=0.02 * abs(result.cost))
+    assert sensitivity.residual < 1e-2
+
+
+def test_local_build_on_a_real_task(ur10):
+    problem = TrajectoryProblem(ur10, (Waypoint(A), Waypoint(B)), Objective.ENERGY_LOSS,
+                                options=SMALL)
+    model = build_cost_model(problem, LocalSolver())
+    assert model.form is ModelForm.ENERGY_LOSS and len(model.coefficients) == 5
+    costs = [s.cost for s in model.samples]
+    assert costs[1] == min(costs)
+    assert model.t_min_s < model.t_opt_s < model.t_max_s
+    assert model.max_relative_error < 0.1
+
+
+def test_cli_builds_sweeps_and_caches(tmp_path):
+    from pathlib import Path
+    problems = Path(__file__).resolve().parents[2] / 'shared' / 'bench' / 'problems.yaml'
+    if not problems.exists():
+        problems = tmp_path / 'problems.yaml'
+        problems.write_text('robot: ur10\nposes: {A: [0.0, -1.8, 1.6, -1.4, -1.57, 0.0], '
+                            'B: [1.4, -1.1, 0.9, -1.3, -1.57, 0.8]}\nproblems:\n'
+                            '  - {id: P1-effort-fixed, objective: effort, waypoints: [A, B], '
+                            'duration: 2.0}\n')
+    command = [sys.executable, '-m', 'energy_planner.cli', 'cost-model', str(problems), '--id',
+               'P1-effort-fixed', '--control-points', '3', '--quadrature-points', '12',
+               '--sweep', '4', '--cache', str(tmp_path / 'c.sqlite'),
+               '--plot', str(tmp_path / 'c.png')]
+    first = subprocess.run(command, capture_output=True, text=True, timeout=300)
+    assert first.returncode == 0, first.stderr
+    assert 'C*(T) =' in first.stdout and 'largest relative error over the sweep' in first.stdout
+    assert (tmp_path / 'c.png').stat().st_size > 10_000
+    again = subprocess.run(command[:-2], capture_output=True, text=True, timeout=300)
+    assert again.returncode == 0 and 'from cache' in again.stdout
