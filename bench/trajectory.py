@@ -169,7 +169,18 @@ def _free_time_check(spec: ProblemSpec, record: dict) -> dict:
         out['verdict'] = 'free-time plan failed'
         return out
     verdicts = []
+    # Below the minimum feasible time nothing is cheaper, because nothing is feasible.
+    fastest = plan(dataclasses.replace(spec.problem(SolverOptions(), Duration.free()),
+                                       objective=Objective.TIME))
+    out['t_min_s'] = fastest.duration if fastest.success else math.nan
     for factor in FREE_TIME_FACTORS:
+        if fastest.success and factor * t_star < fastest.duration:
+            out['sides'].append({'factor': factor, 'fixed_duration_s': factor * t_star,
+                                 'status': 'below T_min', 'success': False, 'cost': math.nan,
+                                 'rel_to_free': math.nan, 'lower': False})
+            verdicts.append(f'{factor}·T* is below the minimum feasible time '
+                            f'{fastest.duration:.4g} s')
+            continue
         _, result, _ = _solve(spec, SolverOptions(), Duration.given(factor * t_star))
         side = _record(result)
         side.update(factor=factor, fixed_duration_s=factor * t_star,
@@ -188,6 +199,8 @@ def _free_time_check(spec: ProblemSpec, record: dict) -> dict:
     lower = [s['lower'] for s in out['sides']]
     out['neither_lower'] = None if None in lower and True not in lower else not any(lower)
     out['verdict'] = '; '.join(verdicts) or 'neither is cheaper'
+    if out['neither_lower']:
+        out['verdict'] = 'neither is cheaper' + (f' ({"; ".join(verdicts)})' if verdicts else '')
     return out
 
 
