@@ -25,10 +25,9 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-import yaml
 
 from energy_planner.errors import ConfigError, EnergyPlannerError
-from energy_planner.resources import config_dir, robot_config
+from energy_planner.resources import config_dir, load_yaml_mapping, robot_config
 from energy_planner.robot import Payload, Robot, load_robot, robot_from_parameters
 from energy_planner.trajectory.objective import Objective
 from energy_planner.trajectory.problem import (Duration, SolverOptions, TaskSpaceWaypoint,
@@ -68,17 +67,7 @@ def load_problem_file(path: str | Path) -> ProblemFile:
         ConfigError: naming the file and the key that is missing or malformed.
     """
     path = Path(path)
-    try:
-        data = yaml.safe_load(path.read_text())
-    except OSError as error:
-        raise ConfigError(str(path), f'cannot read: {error.strerror}') from None
-    except yaml.YAMLError as error:
-        raise ConfigError(str(path), f'not valid YAML: {error}') from None
-    if not isinstance(data, dict):
-        raise ConfigError(str(path), 'must be a mapping')
-    for key in ('robot', 'poses', 'problems'):
-        if key not in data:
-            raise ConfigError(f'{path}: {key}', 'missing')
+    data = load_yaml_mapping(path, ('robot', 'poses', 'problems'))
     name = str(data['robot'])
     if 'limits' in data or 'motors' in data:
         urdf = path.parent / f'{name}.urdf'

@@ -5,6 +5,10 @@ run from a source checkout, in ``config/`` of the repository.
 """
 from pathlib import Path
 
+import yaml
+
+from energy_planner.errors import ConfigError
+
 _SOURCE_CONFIG = Path(__file__).resolve().parent.parent / 'config'
 
 
@@ -19,3 +23,25 @@ def config_dir() -> Path:
 def robot_config(robot_id: str) -> Path:
     """The YAML of a shipped robot, e.g. ``robot_config('ur10')``."""
     return config_dir() / 'robots' / f'{robot_id}.yaml'
+
+
+def load_yaml_mapping(path: str | Path, required=()) -> dict:
+    """The mapping in a YAML file, with every key of ``required`` present.
+
+    Raises:
+        ConfigError: the file cannot be read, is not YAML, is not a mapping, or lacks a
+            required key (named).
+    """
+    path = Path(path)
+    try:
+        data = yaml.safe_load(path.read_text())
+    except OSError as error:
+        raise ConfigError(str(path), f'cannot read: {error.strerror}') from None
+    except yaml.YAMLError as error:
+        raise ConfigError(str(path), f'not valid YAML: {error}') from None
+    if not isinstance(data, dict):
+        raise ConfigError(str(path), 'must be a mapping')
+    for key in required:
+        if key not in data:
+            raise ConfigError(f'{path}: {key}', 'missing')
+    return data

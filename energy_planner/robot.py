@@ -28,9 +28,9 @@ from typing import Mapping
 
 import numpy as np
 import pinocchio as pin
-import yaml
 
 from energy_planner.errors import ConfigError, InvalidRequestError
+from energy_planner.resources import load_yaml_mapping
 
 LIMIT_KEYS = ('position_min', 'position_max', 'velocity', 'acceleration', 'jerk', 'torque')
 MOTOR_KEYS = ('gear_ratio', 'torque_constant', 'back_emf_constant', 'resistance',
@@ -328,17 +328,7 @@ def load_robot(yaml_path: str | Path) -> Robot:
         ConfigError: naming the file and the key that is missing or inconsistent.
     """
     yaml_path = Path(yaml_path)
-    try:
-        config = yaml.safe_load(yaml_path.read_text())
-    except OSError as error:
-        raise ConfigError(str(yaml_path), f'cannot read: {error.strerror}') from None
-    except yaml.YAMLError as error:
-        raise ConfigError(str(yaml_path), f'not valid YAML: {error}') from None
-    if not isinstance(config, Mapping):
-        raise ConfigError(str(yaml_path), 'must be a mapping')
-    for key in ('robot_id', 'urdf', 'tool_frame', 'limits', 'motors'):
-        if key not in config:
-            raise ConfigError(f'{yaml_path}: {key}', 'missing')
+    config = load_yaml_mapping(yaml_path, ('robot_id', 'urdf', 'tool_frame', 'limits', 'motors'))
     return robot_from_parameters(
         yaml_path.parent / str(config['urdf']), config['limits'], config['motors'],
         robot_id=str(config['robot_id']), tool_frame=str(config['tool_frame']),

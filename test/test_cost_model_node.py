@@ -8,7 +8,8 @@ from rclpy.action import ActionClient
 from rclpy.parameter import Parameter
 
 from energy_planner.nodes import conversions
-from energy_planner.nodes.cost_model import COST_MODELS_QOS, CostModelNode
+from energy_planner.nodes import qos
+from energy_planner.nodes.cost_model import CostModelNode
 from energy_planner.nodes.trajectory_service import TrajectoryServiceNode
 from rostools import call, ros_session
 
@@ -42,7 +43,7 @@ def session(tmp_path_factory):
         get = client_node.create_client(GetCostModel, 'get_cost_model')
         published = []
         client_node.create_subscription(CostModelMsg, 'cost_models', published.append,
-                                        COST_MODELS_QOS)
+                                        qos.COST_MODELS)
         yield executor, build, get, published
         build.destroy()
 

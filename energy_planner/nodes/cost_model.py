@@ -19,10 +19,8 @@ import copy
 import dataclasses
 import threading
 import time
-from pathlib import Path
 
 import numpy as np
-import rclpy
 from energy_planner_msgs.action import BuildCostModel
 from energy_planner_msgs.action import PlanTrajectory as PlanTrajectoryAction
 from energy_planner_msgs.msg import CostModel as CostModelMsg, ErrorCode
@@ -31,14 +29,10 @@ from energy_planner_msgs.srv import GetCostModel
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.action import ActionClient, ActionServer, CancelResponse, GoalResponse
 from rclpy.callback_groups import ReentrantCallbackGroup
-from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-from energy_planner.errors import ConfigError, EnergyPlannerError, InvalidRequestError
-from energy_planner.nodes import conversions
-from energy_planner.resources import robot_config
-from energy_planner.robot import load_robot
+from energy_planner.errors import EnergyPlannerError, InvalidRequestError
+from energy_planner.nodes import conversions, qos, runtime
 from energy_planner.scheduling.build import (DEFAULT_LONG_TIME_FACTOR, BuildProgress, Solve,
                                              SolveFailed, build_cost_model)
 from energy_planner.scheduling.cache import CostModelCache, default_cache_path
@@ -46,11 +40,6 @@ from energy_planner.scheduling.cost_model import DEFAULT_VALUE_WEIGHT
 from energy_planner.scheduling.task import cache_key
 from energy_planner.trajectory.objective import Objective
 
-# Latest models for late subscribers: a scheduler that starts after the builds still
-# receives them (nav2 latches its maps the same way).
-COST_MODELS_QOS = QoSProfile(reliability=ReliabilityPolicy.RELIABLE,
-                             durability=DurabilityPolicy.TRANSIENT_LOCAL,
-                             history=HistoryPolicy.KEEP_LAST, depth=100)
 
 
 class Canceled(Exception):
@@ -196,11 +185,7 @@ class CostModelNode(Node):
         self.declare_parameter('solve_timeout_s', 300.0, ParameterDescriptor(
             description='How long one solve may take on a worker before the next is tried'))
 
-        self.robots = {}
-        for entry in self.get_parameter('robots').value:
-            path = Path(entry) if entry.endswith(('.yaml', '.yml')) else robot_config(entry)
-            robot = load_robot(path)
-            self.robots[robot.robot_id] = robot
+        self.robots = runtime.load_robots(self.get_parameter('robots').value)
         cache_path = self.get_parameter('cache_path').value or str(default_cache_path())
         self.cache = CostModelCache(cache_path)
         self.long_time_factor = self.get_parameter('long_time_factor').value
@@ -210,7 +195,7 @@ class CostModelNode(Node):
         group = ReentrantCallbackGroup()
         self.pool = WorkerPool(self, self.get_parameter('workers').value,
                                self.get_parameter('solve_timeout_s').value, group)
-        self.publisher = self.create_publisher(CostModelMsg, 'cost_models', COST_MODELS_QOS)
+        self.publisher = self.create_publisher(CostModelMsg, 'cost_models', qos.COST_MODELS)
         self.create_service(GetCostModel, 'get_cost_model', self._on_get, callback_group=group)
         self._action = ActionServer(
             self, BuildCostModel, 'build_cost_model', execute_callback=self._on_build,
@@ -340,22 +325,7 @@ class CostModelNode(Node):
 
 
 def main(args=None):
-    rclpy.init(args=args)
-    node = None
-    try:
-        node = CostModelNode()
-        executor = MultiThreadedExecutor()
-        executor.add_node(node)
-        executor.spin()
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except ConfigError as error:
-        rclpy.logging.get_logger('cost_model').fatal(f'bad configuration: {error}')
-        raise SystemExit(1) from None
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
+    runtime.main(CostModelNode, 'cost_model', args)
 
 
 if __name__ == '__main__':

@@ -11,22 +11,17 @@ from __future__ import annotations
 import math
 import threading
 import time
-from pathlib import Path
 
-import rclpy
 from energy_planner_msgs.action import PlanTrajectory as PlanTrajectoryAction
 from energy_planner_msgs.msg import ErrorCode, TrajectoryPlan
 from energy_planner_msgs.srv import PlanTrajectory
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.action import ActionServer, CancelResponse, GoalResponse
 from rclpy.callback_groups import ReentrantCallbackGroup
-from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
 from rclpy.node import Node
 
-from energy_planner.errors import ConfigError, EnergyPlannerError
-from energy_planner.nodes import conversions
-from energy_planner.resources import robot_config
-from energy_planner.robot import load_robot
+from energy_planner.errors import EnergyPlannerError
+from energy_planner.nodes import conversions, runtime
 from energy_planner.trajectory import comparison, sensitivity
 from energy_planner.trajectory.optimizer import plan
 from energy_planner.trajectory.problem import SolverOptions
@@ -59,11 +54,7 @@ class TrajectoryServiceNode(Node):
         self.declare_parameter('max_pending_requests', 16, ParameterDescriptor(
             description='Requests planned or waiting at once; more are refused with BUSY'))
 
-        self.robots = {}
-        for entry in self.get_parameter('robots').value:
-            path = Path(entry) if entry.endswith(('.yaml', '.yml')) else robot_config(entry)
-            robot = load_robot(path)
-            self.robots[robot.robot_id] = robot
+        self.robots = runtime.load_robots(self.get_parameter('robots').value)
         options = SolverOptions(
             interior_control_points=self.get_parameter('interior_control_points').value,
             quadrature_points=self.get_parameter('quadrature_points').value,
@@ -166,22 +157,7 @@ class TrajectoryServiceNode(Node):
 
 
 def main(args=None):
-    rclpy.init(args=args)
-    node = None
-    try:
-        node = TrajectoryServiceNode()
-        executor = MultiThreadedExecutor()
-        executor.add_node(node)
-        executor.spin()
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except ConfigError as error:
-        rclpy.logging.get_logger('trajectory_service').fatal(f'bad configuration: {error}')
-        raise SystemExit(1) from None
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
+    runtime.main(TrajectoryServiceNode, 'trajectory_service', args)
 
 
 if __name__ == '__main__':

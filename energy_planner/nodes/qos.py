@@ -1,0 +1,13 @@
+"""The QoS profiles of the suite's topics, in one place.
+
+"Latest state" topics (cost models, schedules, timelines) are reliable and
+transient_local, so that a node which starts later still receives what was published
+(nav2 latches its maps the same way). Event streams (object arrivals) are reliable with a
+queue deep enough for what a PLC bridge sends in a burst.
+"""
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+# Every built model, for a subscriber that starts after the builds.
+COST_MODELS = QoSProfile(reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.TRANSIENT_LOCAL,
+                         history=HistoryPolicy.KEEP_LAST, depth=100)
