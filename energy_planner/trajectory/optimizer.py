@@ -568,6 +568,8 @@ def plan(problem: TrajectoryProblem, *, initial=None,
         cost, limits, boundary = float('nan'), None, float('nan')
         if checked is not None:
             trajectory, cost, limits, boundary = checked
+        log.debug('plan: %s after %d evaluations in %.3f s (%s), cost %.6g', status.value,
+                  counter[0], time.monotonic() - started, termination, cost)
         return PlanResult(status=status, message=message, trajectory=trajectory, cost=cost,
                           objective=problem.objective,
                           solve_time_s=time.monotonic() - started, iterations=counter[0],
