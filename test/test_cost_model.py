@@ -76,7 +76,7 @@ class CurveSolver:
         self.calls.append(('minimum_time', None))
         return Solve(self.t_min, self.t_min, float('nan'), (self.t_min,), 'fastest')
 
-    def free_time(self, problem):
+    def free_time(self, problem, warm=None):
         self.calls.append(('free_time', None))
         t = 12.0 ** 0.25                      # where the slope vanishes
         return Solve(t, self.cost(t), float('nan'), (t,), 'free')
@@ -107,7 +107,8 @@ def test_build_samples_the_four_times_with_continuation(ur10):
 def test_a_free_time_optimum_at_the_minimum_time_gets_its_slope_computed(ur10):
     problem = TrajectoryProblem(ur10, (Waypoint(A), Waypoint(B)), options=SMALL)
     solver = CurveSolver()
-    solver.free_time = lambda p: Solve(1.0, solver.cost(1.0), float('nan'), (1.0,), 'free')
+    solver.free_time = lambda p, warm=None: Solve(1.0, solver.cost(1.0), float('nan'), (1.0,),
+                                                  'free')
     model = build_cost_model(problem, solver)
     assert model.samples[1].slope == pytest.approx(solver.slope(1.0))
 
@@ -118,7 +119,7 @@ def test_build_errors_name_the_cause(ur10):
         build_cost_model(problem, CurveSolver(), t_max_s=1.2)
 
     class Failing(CurveSolver):
-        def free_time(self, problem):
+        def free_time(self, problem, warm=None):
             raise SolveFailed('free time (T2): infeasible: no')
     with pytest.raises(SolveFailed, match='free time'):
         build_cost_model(problem, Failing())
@@ -192,3 +193,20 @@ def test_cli_builds_sweeps_and_caches(tmp_path):
     assert (tmp_path / 'c.png').stat().st_size > 10_000
     again = subprocess.run(command[:-2], capture_output=True, text=True, timeout=300)
     assert again.returncode == 0 and 'from cache' in again.stdout
+
+
+def test_a_local_free_time_minimum_is_continued_from_a_cheaper_sample(ur10):
+    """A free-time solve stuck at T = 1.2 (a local minimum) is redone from the cheaper T3."""
+    problem = TrajectoryProblem(ur10, (Waypoint(A), Waypoint(B)), options=SMALL)
+    solver = CurveSolver()
+    t_true = 12.0 ** 0.25
+
+    def free_time(problem, warm=None):
+        solver.calls.append(('free_time', warm))
+        t = 1.2 if warm is None else t_true
+        return Solve(t, solver.cost(t) + (0.0 if warm else 5.0), float('nan'), (t,), 'free')
+    solver.free_time = free_time
+    model = build_cost_model(problem, solver)
+    assert [c for c in solver.calls if c[0] == 'free_time'][1][1] is not None
+    assert model.samples[1].time_s == pytest.approx(t_true)
+    assert model.samples[3].time_s == pytest.approx(3.0 * t_true)

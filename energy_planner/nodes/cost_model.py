@@ -155,9 +155,10 @@ class RosSolver:
         return self._solve(self._request(ProblemMsg.TIME, ProblemMsg.DURATION_FREE),
                            'minimum time (T1)')
 
-    def free_time(self, problem):
+    def free_time(self, problem, warm=None):
         return self._solve(self._request(self.problem_msg.objective,
-                                         ProblemMsg.DURATION_FREE), 'free time (T2)')
+                                         ProblemMsg.DURATION_FREE, warm=warm),
+                           'free time (T2)')
 
     def at_duration(self, problem, duration_s, warm):
         return self._solve(self._request(self.problem_msg.objective,

@@ -15,7 +15,9 @@ its slope dC*/dT from the envelope theorem (``trajectory.sensitivity``); at an i
 free-time optimum the slope is zero. Solves continue from each other (T₁ from the
 time-optimal motion, T₃ from T₂, T₄ from T₃; each also tries the default initial guess
 and keeps the better), so that the samples lie on one smooth branch of C*(T) rather than
-on whichever local minimum a cold start finds (the jagged curve of thesis Fig. 4.4).
+on whichever local minimum a cold start finds (the jagged curve of thesis Fig. 4.4). If
+T₃ or T₄ turns out cheaper than T₂, the free-time solve had stopped in a local minimum:
+it is continued from the cheaper sample and T₃, T₄ are placed anew.
 
 The solves themselves come from a ``TaskSolver``: in process (``LocalSolver``) or over ROS
 (the cost_model node asks trajectory_service).
@@ -69,7 +71,7 @@ class SolveFailed(Exception):
 class TaskSolver(Protocol):
     def minimum_time(self, problem: TrajectoryProblem) -> Solve: ...
 
-    def free_time(self, problem: TrajectoryProblem) -> Solve: ...
+    def free_time(self, problem: TrajectoryProblem, warm: Solve | None = None) -> Solve: ...
 
     def at_duration(self, problem: TrajectoryProblem, duration_s: float,
                     warm: Solve | None) -> Solve: ...
@@ -102,22 +104,38 @@ def build_cost_model(problem: TrajectoryProblem, solver: TaskSolver, *,
     fastest = solver.minimum_time(problem)
     t1 = solver.at_duration(problem, (1.0 + T1_MARGIN) * fastest.duration_s, fastest)
     report(1, t1)
-    t2 = solver.free_time(problem)
-    if t2.duration_s < t1.duration_s * (1.0 + BOUNDARY_OPTIMUM):
-        t2 = solver.at_duration(problem, t2.duration_s, t2)
-    else:
-        t2 = dataclasses.replace(t2, slope=0.0)
+    t2 = _least_energy(problem, solver, t1, solver.free_time(problem))
     report(2, t2)
+    t3, t4 = _long_times(problem, solver, t2, t_max_s, long_time_factor)
+    cheaper = min((t3, t4), key=lambda s: s.cost)
+    if cheaper.cost < t2.cost:
+        # The free-time solve stopped in a local minimum: continue it from the cheaper
+        # sample, and place T3, T4 from the better T2.
+        t2 = _least_energy(problem, solver, t1, solver.free_time(problem, cheaper))
+        report(2, t2)
+        t3, t4 = _long_times(problem, solver, t2, t_max_s, long_time_factor)
+    report(3, t3)
+    report(4, t4)
+    samples = [CostSample(s.duration_s, s.cost, s.slope) for s in (t1, t2, t3, t4)]
+    return fit(form, samples, value_weight=value_weight)
+
+
+def _least_energy(problem, solver, t1: Solve, free: Solve) -> Solve:
+    """The T2 sample: the free-time optimum with its slope (zero inside the range; at the
+    minimum time, the envelope slope of the given-duration problem there)."""
+    if free.duration_s < t1.duration_s * (1.0 + BOUNDARY_OPTIMUM):
+        return solver.at_duration(problem, free.duration_s, free)
+    return dataclasses.replace(free, slope=0.0)
+
+
+def _long_times(problem, solver, t2: Solve, t_max_s, long_time_factor) -> tuple[Solve, Solve]:
+    """The T3 and T4 samples, continued from T2."""
     t_long = t_max_s if t_max_s is not None else long_time_factor * t2.duration_s
     if t_long <= t2.duration_s:
         raise InfeasibleError('t_max_s', f'{t_long:.4g} s does not exceed the least-energy '
                                          f'execution time {t2.duration_s:.4g} s')
     t3 = solver.at_duration(problem, 0.5 * (t2.duration_s + t_long), t2)
-    report(3, t3)
-    t4 = solver.at_duration(problem, t_long, t3)
-    report(4, t4)
-    samples = [CostSample(s.duration_s, s.cost, s.slope) for s in (t1, t2, t3, t4)]
-    return fit(form, samples, value_weight=value_weight)
+    return t3, solver.at_duration(problem, t_long, t3)
 
 
 class LocalSolver:
@@ -149,14 +167,19 @@ class LocalSolver:
                                     duration=Duration.free())
         return self._solve(timed, 'minimum time (T1)')
 
-    def free_time(self, problem):
-        return self._solve(problem.with_duration(Duration.free()), 'free time (T2)')
+    def free_time(self, problem, warm=None):
+        free = problem.with_duration(Duration.free())
+        return self._solve(free, 'free time (T2)', self._initial(free, warm))
 
     def at_duration(self, problem, duration_s, warm):
         fixed = problem.with_duration(Duration.given(duration_s))
-        initial = None
-        if warm is not None and warm.warm_start is not None:
-            reduced, durations = warm.warm_start
-            initial = [fixed.layout.warm_start(reduced, np.asarray(durations)),
-                       fixed.layout.initial_guess()]
-        return self._solve(fixed, f'duration {duration_s:.4g} s', initial)
+        return self._solve(fixed, f'duration {duration_s:.4g} s', self._initial(fixed, warm))
+
+    @staticmethod
+    def _initial(problem, warm):
+        """[warm start, default guess], or None (the default guess) without a warm start."""
+        if warm is None or warm.warm_start is None:
+            return None
+        reduced, durations = warm.warm_start
+        return [problem.layout.warm_start(reduced, np.asarray(durations)),
+                problem.layout.initial_guess()]
