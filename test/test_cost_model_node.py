@@ -145,3 +145,24 @@ def test_a_missing_worker_is_skipped_and_no_worker_fails_the_build_by_name(tmp_p
         if not succeeds:
             assert 'minimum time (T1)' in answer.message and 'absent' in answer.message
             assert len(node.cache) == 0          # nothing half-built is cached
+
+
+def test_concurrent_builds_do_not_starve_the_executor(session):
+    """More concurrent builds than executor threads: each build waits on worker replies
+    that the same executor must process."""
+    executor, client, _, _ = session
+    goals = [BuildCostModel.Goal(task_id=f'concurrent-{i}', rebuild=True,
+                                 problem=task(objective=TrajectoryProblem.ENERGY_LOSS,
+                                              duration_s=float(i)))
+             for i in range(4)]
+    for i, goal in enumerate(goals):
+        goal.problem.waypoints[1].positions[0] = B[0] - 0.1 * i     # four different tasks
+    sent = [client.send_goal_async(goal) for goal in goals]
+    for future in sent:
+        executor.spin_until_future_complete(future, timeout_sec=10)
+    results = [future.result().get_result_async() for future in sent]
+    for future in results:
+        executor.spin_until_future_complete(future, timeout_sec=180)
+    answers = [future.result().result for future in results if future.done()]
+    assert len(answers) == 4, 'a build did not finish'
+    assert all(answer.success for answer in answers), [a.message for a in answers]

@@ -7,6 +7,7 @@ conversions never fail.
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import math
 from dataclasses import dataclass
 from typing import Mapping
@@ -246,11 +247,11 @@ def _options_from_msg(msg, defaults: RequestDefaults) -> tuple[SolverOptions, fl
         if not math.isfinite(value) or value < 0:
             raise InvalidRequestError(f'options.{field}', f'must be finite and >= 0, got {value}')
     with _prefixed('options'):
-        options = SolverOptions(
+        options = dataclasses.replace(
+            base,
             interior_control_points=msg.interior_control_points or base.interior_control_points,
             quadrature_points=msg.quadrature_points or base.quadrature_points,
-            time_budget_s=msg.time_budget_s or base.time_budget_s,
-            smoothing_w=base.smoothing_w, starts=base.starts)
+            time_budget_s=msg.time_budget_s or base.time_budget_s)
     return options, msg.sample_period_s or defaults.sample_period_s
 
 

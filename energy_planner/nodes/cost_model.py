@@ -30,6 +30,7 @@ from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.action import ActionClient, ActionServer, CancelResponse, GoalResponse
 from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.node import Node
+from rclpy.task import Future
 
 from energy_planner.errors import EnergyPlannerError, InvalidRequestError
 from energy_planner.nodes import conversions, qos, runtime
@@ -55,6 +56,7 @@ class WorkerPool:
                         for name in names]
         self.names = list(names)
         self.timeout_s = timeout_s
+        self._context = node.context
         self._busy = [0] * len(self.clients)
         self._lock = threading.Lock()
 
@@ -71,11 +73,13 @@ class WorkerPool:
         answers; raises SolveFailed naming ``what`` if the plan fails or no worker
         answers."""
         failures = []
+        # A shutdown ends the waits as a cancel does, so that the process can exit.
+        stop = lambda: cancel() or not self._context.ok()   # noqa: E731
         for i in self._order():
             with self._lock:
                 self._busy[i] += 1
             try:
-                result = self._solve_on(i, problem_msg, cancel)
+                result = self._solve_on(i, problem_msg, stop)
             except _WorkerUnavailable as error:
                 failures.append(f'{self.names[i]}: {error}')
                 continue
@@ -258,7 +262,23 @@ class CostModelNode(Node):
 
     # --- action --------------------------------------------------------------------------
 
-    def _on_build(self, goal_handle):
+    async def _on_build(self, goal_handle):
+        """Runs the build on a thread of its own and waits for it without holding an
+        executor thread: a build blocks on its workers' replies, which this node's
+        executor has to process, so builds on executor threads would starve it as soon as
+        there are as many concurrent builds as threads."""
+        done = Future()
+
+        def run():
+            try:
+                done.set_result(self._build(goal_handle))
+            except BaseException as error:   # _build answers every failure itself
+                done.set_exception(error)
+        threading.Thread(target=run, name=f'build {goal_handle.request.task_id}',
+                         daemon=True).start()
+        return await done
+
+    def _build(self, goal_handle):
         goal = goal_handle.request
         result = BuildCostModel.Result()
 
