@@ -59,3 +59,18 @@ def inverse_dynamics_derivatives(model: pin.Model, data: pin.Data, q: np.ndarray
         dtau_dqd[n] = data.dtau_dv
         mass[n] = data.M
     return DynamicsDerivatives(tau, dtau_dq, dtau_dqd, mass)
+
+
+def gravity_jacobian(model: pin.Model, data: pin.Data, q: np.ndarray) -> np.ndarray:
+    """∂τ/∂g at N points, shape (N, dof, 3), from q of shape (N, dof).
+
+    τ is affine in the gravity vector g (base frame): its gravity term is
+    τ_g = −Σ_i m_i J_{c,i}(q)ᵀ g = −m J_c(q)ᵀ g, with J_c the Jacobian of the centre of
+    mass of the moving bodies (payload included) and m their mass (``data.mass[0]``
+    after ``jacobianCenterOfMass``).
+    """
+    out = np.empty((len(q), model.nv, 3))
+    for n in range(len(q)):
+        jacobian = pin.jacobianCenterOfMass(model, data, q[n])
+        out[n] = -data.mass[0] * jacobian.T
+    return out

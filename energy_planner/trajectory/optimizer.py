@@ -31,7 +31,7 @@ import nlopt
 import numpy as np
 
 from energy_planner.trajectory import energy, evaluate
-from energy_planner.trajectory.dynamics import inverse_dynamics_derivatives
+from energy_planner.trajectory.dynamics import gravity_jacobian, inverse_dynamics_derivatives
 from energy_planner.trajectory.objective import Objective
 from energy_planner.trajectory.problem import (MAX_SECTOR_DURATION_S, MIN_SECTOR_DURATION_S,
                                                TrajectoryProblem, rest_to_rest_time)
@@ -257,7 +257,7 @@ class TrajectoryOptimizer:
                 cost += T
                 gradient += jac_y[-1]
             else:
-                cost_s, d_y = self._integral(points, z, T, q, qd, qdd, dyn)
+                cost_s, d_y, _ = self._integral(points, z, T, q, qd, qdd, dyn)
                 cost += cost_s
                 gradient += d_y @ jac_y
 
@@ -287,7 +287,8 @@ class TrajectoryOptimizer:
         return result
 
     def _integral(self, points, z, T, q, qd, qdd, dyn):
-        """J_s = T Σ_k w_k Ẽ(s_k) of one sector and ∂J_s/∂y_s, y_s = (vec z_s, T_s)."""
+        """J_s = T Σ_k w_k Ẽ(s_k) of one sector, ∂J_s/∂y_s (y_s = (vec z_s, T_s)), and
+        ∂J_s/∂τ at every evaluation point, shape (N, dof)."""
         problem, robot = self.problem, self.robot
         weights = self.quadrature.weights
         a0, a1, a2 = points.basis
@@ -322,7 +323,49 @@ class TrajectoryOptimizer:
         d_T = weights @ e.value - (np.sum(g_v * qd) + 2.0 * np.sum(g_a * qdd)) / T
         if e.d_duration is not None:
             d_T += T * weights @ e.d_duration
-        return T * weights @ e.value, np.concatenate([d_z.ravel(), [d_T]])
+        return T * weights @ e.value, np.concatenate([d_z.ravel(), [d_T]]), d_tau
+
+    def parameter_jacobian(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Partial derivatives at fixed x with respect to the problem's parameters
+        p = (q_0, …, q_{W−1}, g): the waypoint positions (through the boundary rows of
+        the z_s they enter) and gravity in the base frame (through τ, ``gravity_jacobian``).
+
+        Returns ∂J/∂p, shape (W·dof + 3,), and ∂c/∂p of every row c of
+        ``evaluate(x).inequality``, shape (n_rows, W·dof + 3): what the envelope theorem
+        needs for a change of the problem's data, ∂L/∂p = ∂J/∂p + λᵀ ∂c/∂p
+        (``base_placement``).
+        """
+        robot, layout, dof = self.robot, self.layout, self.robot.dof
+        n_p = (self.problem.n_sectors + 1) * dof + 3
+        m = layout.n_reduced
+        ends = np.r_[0:dof, (m - 1) * dof:m * dof]      # q_s and q_{s+1} within y_s
+        cost_gradient = np.zeros(n_p)
+        rows = []
+        for s, points in enumerate(self.points):
+            z, T, _ = layout.sector_state(x, s)
+            a0, a1, a2 = points.basis
+            q, qd, qdd = a0 @ z, a1 @ z / T, a2 @ z / T ** 2
+            dyn = inverse_dynamics_derivatives(robot.model, self._pin_data, q, qd, qdd)
+            d_tau_dg = gravity_jacobian(robot.model, self._pin_data, q)
+            columns = np.r_[s * dof:(s + 2) * dof, n_p - 3:n_p]
+            if self.problem.objective is not Objective.TIME:
+                _, d_y, d_tau = self._integral(points, z, T, q, qd, qdd, dyn)
+                cost_gradient[columns] += np.concatenate(
+                    [d_y[ends], np.einsum('ni,nik->k', d_tau, d_tau_dg)])
+            idx = points.torque
+            point = np.repeat(np.arange(len(idx)), dof)
+            joint = np.tile(np.arange(dof), len(idx))
+            torque = np.hstack([
+                _torque_jacobian(dyn, points.basis, qd, qdd, T, idx[point], joint)[:, ends],
+                d_tau_dg[idx[point], joint]]) / robot.limits.torque[joint][:, None]
+            _, jac_hull = self._hull_values(z, T, self._hull_rows[s])
+            hull = np.hstack([jac_hull[:, ends], np.zeros((len(jac_hull), 3))])
+            for block in (torque, -torque, hull):
+                full = np.zeros((len(block), n_p))
+                full[:, columns] = block
+                rows.append(full)
+        rows.append(np.zeros((len(self.b_in), n_p)))
+        return cost_gradient, np.vstack(rows)
 
     def _row_ratios(self, inequality: np.ndarray, x: np.ndarray) -> np.ndarray:
         """Every inequality row as ratio − 1 (≤ 0 within the limit): the velocity and

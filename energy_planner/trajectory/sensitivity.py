@@ -62,14 +62,47 @@ def duration_slope(problem: TrajectoryProblem, decision: np.ndarray) -> Duration
     grad_h = np.zeros(free_layout.size)
     grad_h[[free_layout.duration[s] for s in free_layout._trailing_sectors()]] = 1.0
 
-    optimizer = TrajectoryOptimizer(free)
+    multipliers = lagrange_multipliers(TrajectoryOptimizer(free), x, grad_h[None, :])
+    return DurationSensitivity(slope=float(-multipliers.equality[-1]),
+                               residual=multipliers.residual,
+                               active_rows=len(multipliers.active))
+
+
+@dataclass(frozen=True)
+class Multipliers:
+    """Lagrange multipliers at a solution x of an optimizer's problem.
+
+    Attributes:
+        active: Indices of the binding rows of ``evaluate(x).inequality``, shape (A,).
+        inequality: λ ≥ 0 of those rows, shape (A,).
+        equality: ν of the rows of ``optimizer.a_eq``, then of the extra equalities.
+        residual: ‖∇L‖ / ‖∇C‖ at these multipliers.
+    """
+
+    active: np.ndarray
+    inequality: np.ndarray
+    equality: np.ndarray
+    residual: float
+
+
+def lagrange_multipliers(optimizer: TrajectoryOptimizer, x: np.ndarray,
+                         extra_equalities: np.ndarray | None = None) -> Multipliers:
+    """The multipliers of ∇C + J_Aᵀ λ + A_eqᵀ ν = 0 at a solution x, by least squares
+    over the rows within ACTIVE_TOLERANCE of their bound, dropping rows whose λ comes out
+    negative until none does.
+
+    Args:
+        optimizer: The problem x solves; its working set becomes every row.
+        x: The solution.
+        extra_equalities: Gradients of further equality conditions, shape (E, len(x)).
+    """
+    extra = np.zeros((0, len(x))) if extra_equalities is None else extra_equalities
     optimizer.set_working_set(x, np.inf)
     evaluation = optimizer.evaluate(x)
     active = np.flatnonzero(evaluation.inequality > -ACTIVE_TOLERANCE)
     gradient = evaluation.gradient
     while True:
-        columns = np.vstack([evaluation.inequality_jacobian[active], optimizer.a_eq,
-                             grad_h[None, :]]).T
+        columns = np.vstack([evaluation.inequality_jacobian[active], optimizer.a_eq, extra]).T
         multipliers, *_ = np.linalg.lstsq(columns, -gradient, rcond=None)
         negative = multipliers[:len(active)] < 0
         if not negative.any():
@@ -77,5 +110,5 @@ def duration_slope(problem: TrajectoryProblem, decision: np.ndarray) -> Duration
         active = active[~negative]
     residual = np.linalg.norm(columns @ multipliers + gradient) / \
         max(np.linalg.norm(gradient), 1e-300)
-    return DurationSensitivity(slope=float(-multipliers[-1]), residual=float(residual),
-                               active_rows=len(active))
+    return Multipliers(active=active, inequality=multipliers[:len(active)],
+                       equality=multipliers[len(active):], residual=float(residual))
