@@ -5,6 +5,8 @@ Usage::
     energy-planner [--verbose] plan FILE.yaml --id ID [--duration SECONDS|free]
                    [--control-points K] [--quadrature-points N] [--time-budget S]
                    [--sample-period S] [--plot FILE.png] [--json FILE] [--no-baseline]
+    energy-planner [--verbose] place-base FILE.yaml --id ID [--return] [--free x,y,yaw]
+                   [--bound NAME=LOW:HIGH ...] [--max-evaluations N] [--plot FILE.png]
     energy-planner [--verbose] demo [--out DIR]
 
 ``plan`` loads the problem file (``problem_file``), solves problem ID and prints a report:
@@ -59,6 +61,12 @@ computed) is null. A failed plan without a trajectory has empty "t", "q", "qd", 
 "tau" and "waypoint_times" and a null "limits"; a failed plan that carries its best
 trajectory (e.g. one that violates a limit by the independent check) has it sampled as
 usual.
+
+``place-base`` optimizes the base pose for the tool poses that problem ID's waypoints
+reach from the robot's base (fixed in the world), with ``--return`` also the way back
+without payload (``trajectory.base_placement``); it prints the coordinates and costs
+before and after, and ``--plot`` draws both bases and the tool paths. Exit status as
+for ``plan``.
 
 ``demo`` runs ``energy_planner.nodes.demo.run(args)`` with ``args.out`` (a ``Path``,
 default ``out/``).
@@ -172,6 +180,34 @@ def _parser() -> argparse.ArgumentParser:
                       help='take the model from, and store it in, this cost-model cache')
     cost.add_argument('--plot', type=Path, metavar='FILE.png', help='draw C*(T)')
     cost.set_defaults(run=_run_cost_model)
+
+    place = commands.add_parser(
+        'place-base', parents=[verbose], help='optimize where the robot base stands',
+        description='Optimize the base pose for a problem whose tool poses stay fixed in '
+                    'the world, together with its trajectory (thesis 3.5.3), and print the '
+                    'costs before and after.')
+    place.add_argument('file', type=Path, metavar='FILE.yaml', help='problem file')
+    place.add_argument('--id', required=True, dest='problem_id', metavar='ID',
+                       help='problem id; its waypoints give the world poses')
+    place.add_argument('--return', action='store_true', dest='with_return',
+                       help='add the way back (reversed waypoints, no payload): a repeated '
+                            'cycle')
+    place.add_argument('--free', default='x,y,yaw', metavar='NAMES',
+                       help='free base coordinates from x,y,z,roll,pitch,yaw '
+                            '(default %(default)s)')
+    place.add_argument('--bound', action='append', default=[], metavar='NAME=LOW:HIGH',
+                       help='displacement bounds of a free coordinate [m or rad], repeatable')
+    place.add_argument('--max-evaluations', type=int, default=40, metavar='N',
+                       help='base poses evaluated at most (default %(default)s)')
+    place.add_argument('--control-points', type=int, default=defaults.interior_control_points,
+                       metavar='K', help='free control points per sector and joint')
+    place.add_argument('--quadrature-points', type=int, default=defaults.quadrature_points,
+                       metavar='N', help='Gauss-Legendre points per sector')
+    place.add_argument('--time-budget', type=float, default=defaults.time_budget_s,
+                       metavar='S', help='budget of each trajectory plan [s]')
+    place.add_argument('--plot', type=Path, metavar='FILE.png',
+                       help='3D picture of both base poses and the tool paths')
+    place.set_defaults(run=_run_place_base)
 
     demo = commands.add_parser('demo', parents=[verbose], help='run the demo',
                                description='Run the demo (energy_planner.nodes.demo).')
@@ -446,6 +482,64 @@ def _run_cost_model(args) -> int:
     if cache is not None:
         cache.close()
     return EXIT_SUCCESS
+
+
+# --- base placement ---------------------------------------------------------------------
+
+def _bounds(texts) -> dict:
+    """``['x=-0.1:0.1', ...]`` → {'x': (-0.1, 0.1), ...}."""
+    out = {}
+    for text in texts:
+        name, _, pair = text.partition('=')
+        low, _, high = pair.partition(':')
+        try:
+            out[name.strip()] = (float(low), float(high))
+        except ValueError:
+            raise InvalidRequestError('--bound', f'{text!r} is not NAME=LOW:HIGH') from None
+    return out
+
+
+def _run_place_base(args) -> int:
+    from energy_planner.trajectory import base_placement as bp
+    from energy_planner.trajectory.problem import Waypoint
+
+    spec = _problem_spec(args)
+    options = SolverOptions(interior_control_points=args.control_points,
+                            quadrature_points=args.quadrature_points,
+                            time_budget_s=args.time_budget)
+    placement = bp.PlacementOptions(free=tuple(n.strip() for n in args.free.split(',')),
+                                    bounds=_bounds(args.bound),
+                                    max_evaluations=args.max_evaluations)
+    motions = [bp.motion_from_waypoints(spec.robot, spec.waypoints, spec.duration)]
+    if args.with_return:
+        motions.append(dataclasses.replace(motions[0], waypoints=motions[0].waypoints[::-1],
+                                           payload=None))
+    first = spec.waypoints[0]
+    problem = bp.BasePlacementProblem(
+        spec.robot.with_payload(None), tuple(motions), spec.objective, options, placement,
+        seed=first.position if isinstance(first, Waypoint) else None)
+    result = bp.place_base(problem)
+    unit = COST_UNITS.get(spec.objective.value, '')
+    print(f'{spec.problem_id}: base placement {result.status.value} ({result.message})')
+    for label, theta in (('start', result.start_coordinates), ('optimized', result.coordinates),
+                         ('displacement', result.coordinates - result.start_coordinates)):
+        print(f'  {label:<12} ' + '  '.join(f'{n} {v:+.4f}' for n, v in
+                                          zip(bp.COORDINATES, theta)))
+    print(f'  cost {result.start_cost:.6g} -> {result.cost:.6g} {unit} '
+          f'({_fmt_change(result.cost, result.start_cost)}); {result.evaluations} base poses, '
+          f'{result.solve_time_s:.2f} s')
+    for m, (before, after) in enumerate(zip(result.start_plans, result.plans)):
+        print(f'  motion {m}: {before.cost:.6g} -> {after.cost:.6g}, worst limit ratio '
+              f'{after.limits.worst():.4f}')
+    if args.plot is not None and result.plans:
+        from energy_planner.plots import plot_base_placement
+        _write(args.plot, lambda path: plot_base_placement(
+            result, path, title=f'{spec.problem_id}: {spec.objective.value}'))
+    return EXIT_SUCCESS if result.success else EXIT_PLAN_FAILED
+
+
+def _fmt_change(value: float, reference: float) -> str:
+    return f'{value / reference - 1:+.2%}' if reference else 'n/a'
 
 
 # --- demo ---------------------------------------------------------------------------------

@@ -1,4 +1,5 @@
-"""Figures: a planned trajectory (thesis Fig. 3.6 and 3.8) and a cost model (Fig. 4.4).
+"""Figures: a planned trajectory (thesis Fig. 3.6 and 3.8), a cost model (Fig. 4.4) and a
+base placement (Fig. 3.13).
 
 Rendered off-screen with matplotlib's Agg canvas on a ``Figure`` of its own: no pyplot,
 so no display is needed, the caller's pyplot backend and open figures are left alone,
@@ -9,6 +10,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
+import pinocchio as pin
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
@@ -110,6 +112,60 @@ def plot_cost_model(model, path: str | Path, *, sweep=(), unit: str = '',
     ax.set_ylabel(f'C*(T) [{unit}]' if unit else 'C*(T)')
     ax.grid(True, alpha=0.3)
     ax.legend()
+    if title:
+        ax.set_title(title)
+    path = Path(path)
+    figure.savefig(path, dpi=100)
+    return path
+
+
+def plot_base_placement(result, path: str | Path, *, title: str = '',
+                        samples_per_motion: int = 200) -> Path:
+    """Save a 3D picture of a base placement (thesis Fig. 3.13): the start and optimized
+    base frames (x, y, z axes in red, green, blue), the arm at the first waypoint from
+    each, and the tool path of every motion's plan from each (world frame).
+
+    Args:
+        result: A ``base_placement.BasePlacementResult`` with plans.
+        path: Output file; the format follows its suffix.
+
+    Returns:
+        ``path`` as a Path.
+    """
+    figure = Figure(figsize=(9.0, 8.0), layout='constrained')
+    FigureCanvasAgg(figure)
+    ax = figure.add_subplot(projection='3d')
+    points = []
+    for label, plans, style in (('start', result.start_plans, '--'),
+                                ('optimized', result.plans, '-')):
+        color = 'C0' if label == 'start' else 'C3'
+        base = plans[0].robot.base_pose
+        for k, axis_color in enumerate(('r', 'g', 'b')):
+            tip = base.translation + 0.2 * base.rotation[:, k]
+            ax.plot(*np.column_stack([base.translation, tip]), color=axis_color, linewidth=2)
+        for m, result_m in enumerate(plans):
+            trajectory = result_m.trajectory
+            q = trajectory.sample(np.linspace(0.0, trajectory.duration, samples_per_motion)).q
+            tool = np.array([(base * result_m.robot.tool_pose(q_k)).translation for q_k in q])
+            ax.plot(*tool.T, style, color=color, linewidth=1.5,
+                    label=f'{label} base: tool path' if m == 0 else None)
+            points.append(tool)
+            if m == 0:
+                robot = result_m.robot
+                data = robot.model.createData()
+                pin.forwardKinematics(robot.model, data, q[0])
+                arm = np.array([(base * placement).translation for placement in data.oMi])
+                ax.plot(*arm.T, style, color=color, marker='o', markersize=3, alpha=0.6,
+                        label=f'{label} base: arm at the first waypoint')
+                points.append(arm)
+    points = np.vstack(points)
+    center, radius = points.mean(axis=0), np.abs(points - points.mean(axis=0)).max()
+    for setter, c in zip((ax.set_xlim, ax.set_ylim, ax.set_zlim), center):
+        setter(c - radius, c + radius)
+    ax.set_xlabel('x [m]')
+    ax.set_ylabel('y [m]')
+    ax.set_zlabel('z [m]')
+    ax.legend(loc='upper left')
     if title:
         ax.set_title(title)
     path = Path(path)

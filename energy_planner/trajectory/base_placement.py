@@ -247,6 +247,32 @@ class BasePlacementResult:
         return self.status is Status.SUCCESS
 
 
+def motion_from_waypoints(robot: Robot, waypoints, duration: Duration) -> Motion:
+    """The motion through the tool poses that ``waypoints`` reach from the robot's
+    current base, fixed in the world: a joint waypoint q gives T_base T_robot(q) (its
+    velocity and acceleration, zero or free, become the twist's and accel's), a
+    task-space waypoint T_base 𝒯. The payload is ``robot.payload``.
+
+    Raises:
+        InvalidRequestError: a waypoint with a nonzero velocity or acceleration.
+    """
+    out = []
+    for j, wp in enumerate(waypoints):
+        if isinstance(wp, TaskSpaceWaypoint):
+            out.append(dataclasses.replace(wp, pose=robot.base_pose * wp.pose))
+            continue
+        for name in ('velocity', 'acceleration'):
+            value = getattr(wp, name)
+            if value is not None and np.any(np.asarray(value, dtype=float) != 0.0):
+                raise InvalidRequestError(f'waypoints[{j}].{name}',
+                                          'must be zero or free for a base placement')
+        out.append(TaskSpaceWaypoint(robot.base_pose * robot.tool_pose(wp.position),
+                                     None if wp.velocity is None else np.zeros(6),
+                                     None if wp.acceleration is None else np.zeros(6),
+                                     wp.time))
+    return Motion(tuple(out), duration, robot.payload)
+
+
 # --- the base pose T_base(θ) --------------------------------------------------------------
 
 def base_pose(theta: np.ndarray) -> pin.SE3:
