@@ -10,6 +10,8 @@ with the multipliers of the optimum. SLSQP does not return them, so we recover t
 the stationarity condition ∇C + J_Aᵀ λ + A_eqᵀ ν + ∇h μ = 0 over the active rows A by
 least squares (dropping rows whose λ comes out negative, i.e. that are not really
 binding). Everything comes from the analytic gradients at the solution: no re-solve.
+``lagrange_multipliers`` is that recovery on its own; the base placement
+(``base_placement``) takes ∂L/∂θ with it.
 """
 from __future__ import annotations
 
