@@ -142,8 +142,9 @@ class _RecordingSolver(LocalSolver):
                                     lambda: super(_RecordingSolver, self).minimum_time(problem))
         return self.fastest
 
-    def free_time(self, problem):
-        return self._record('free time', lambda: super(_RecordingSolver, self).free_time(problem))
+    def free_time(self, problem, warm=None):
+        return self._record('free time', lambda: super(_RecordingSolver, self).free_time(
+            problem, warm))
 
     def at_duration(self, problem, duration_s, warm):
         return self._record(f'T = {duration_s:.4g} s', lambda: super(

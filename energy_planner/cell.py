@@ -1,0 +1,414 @@
+"""A robot cell: robots placed in a world frame, a conveyor that brings objects, and the
+pick-and-place task each robot performs on each object (thesis 4.4).
+
+Geometry (world frame, z up). Conveyor 1 carries the objects at speed v along the unit
+vector d from its origin o; an object that was at belt coordinate s₀ (and lateral offset
+y₀, along u = z × d) at its reference time t_ref is at
+
+    p(t) = o + (s₀ + v (t − t_ref)) d + y₀ u.
+
+Robot i picks in its picking area [aᵢ, bᵢ] (belt coordinates), so object j is in reach
+during [t_in, t_out] = t_ref + ([aᵢ, bᵢ] − s₀)/v: the start window of the pair
+(thesis 4.4: "an object outside that area cannot be picked by the corresponding robot").
+
+The task (thesis Fig. 4.6b) is the motion from the robot's resting pose (its home for
+the first task, its place pose after a task) through a waypoint above the pick point,
+the pick point, a waypoint above the place point, to the place point, with passing
+times free. At the pick the tool moves with the belt (twist = v d, zero acceleration),
+so that the gripper meets the object at rest relative to it; above the pick and above
+the place, velocity and acceleration are free; the motion ends at rest.
+
+The tool points down at every pick and place pose, turned about the vertical by the
+angle between the robot's home tool position and the target (as seen from the base), so
+that the wrist stays near its home angle. Task-space poses go through inverse
+kinematics here, seeded from the home configuration turned the same way about the
+shoulder pan axis: one IK branch for all of a robot's tasks, and the joint positions of
+the rest poses are the same for every task, so that consecutive tasks join exactly.
+
+The object is carried during the whole task (the optimizer carries one payload per
+motion): the approach to the pick is planned, and costed, loaded. Our schedule and the
+time-optimal baseline are costed on the same model.
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+
+from energy_planner.errors import ConfigError, EnergyPlannerError, InvalidRequestError
+from energy_planner.resources import config_dir, load_yaml_mapping, robot_config
+from energy_planner.robot import Payload, Robot, load_robot
+from energy_planner.trajectory import ik
+from energy_planner.trajectory.objective import Objective
+from energy_planner.trajectory.problem import Duration, SolverOptions, TrajectoryProblem, Waypoint
+
+
+
+@dataclass(frozen=True)
+class Conveyor:
+    """A straight belt: origin o, unit direction d (horizontal), speed v [m/s]."""
+
+    origin: np.ndarray
+    direction: np.ndarray
+    speed: float = 0.0
+
+    @property
+    def lateral(self) -> np.ndarray:
+        """u = z × d, the belt's lateral axis."""
+        return np.cross([0.0, 0.0, 1.0], self.direction)
+
+    def point(self, s: float, lateral: float = 0.0) -> np.ndarray:
+        """World position of belt coordinate ``s`` at lateral offset ``lateral``."""
+        return self.origin + s * self.direction + lateral * self.lateral
+
+
+@dataclass(frozen=True)
+class ObjectArrival:
+    """An object on conveyor 1, as a PLC bridge reports it.
+
+    Attributes:
+        object_id: The object's name.
+        sequence: Increments by one per object.
+        reference_time: When it was at ``position`` [s, the cell's clock].
+        position: (s₀, y₀): belt coordinate and lateral offset at ``reference_time`` [m].
+        mass: [kg]; None for the cell's default object.
+    """
+
+    object_id: str
+    sequence: int
+    reference_time: float
+    position: tuple[float, float]
+    mass: float | None = None
+
+
+@dataclass(frozen=True)
+class CellRobot:
+    """One robot of the cell.
+
+    Attributes:
+        name: The robot's name in the cell (topics ``<name>/joint_trajectory``).
+        robot: Its model, with its base pose in the world.
+        home: Joint positions of its resting pose before its first task.
+        picking_area: [a, b], belt coordinates of conveyor 1 it can pick in.
+        place: World position of its place point on conveyor 2.
+        pick: World position of its nominal pick point (the picking area's middle, on the
+            belt's center line), the one its cost models are built for.
+        place_configuration: Joint positions at the place pose, where every task ends.
+    """
+
+    name: str
+    robot: Robot
+    home: np.ndarray
+    picking_area: tuple[float, float]
+    place: np.ndarray
+    pick: np.ndarray
+    place_configuration: np.ndarray
+
+
+@dataclass(frozen=True)
+class Cell:
+    """A pick-and-place cell (``load_cell``).
+
+    Attributes:
+        cell_id: Its name.
+        conveyor_in, conveyor_out: Conveyor 1 (objects arrive) and 2 (objects leave).
+        payload: The default object, in the tool frame once grasped.
+        approach_height: Height of the waypoints above the pick and place points [m].
+        robots: The robots, in the order of the scheduler's robot indices.
+        options: Solver options of the tasks' optimizations.
+        sample_period_s: Output sample period of the timelines [s].
+        n_time_points: N_t of the dynamic program.
+        long_time_factor: T4 = factor · T2 of the cost models.
+        commit_lead_s: Tasks that start sooner than this after a re-plan stay as planned.
+        demo_arrivals: (count, first belt coordinate, spacing) of the objects that are on
+            conveyor 1 when the cell starts.
+    """
+
+    cell_id: str
+    conveyor_in: Conveyor
+    conveyor_out: Conveyor
+    payload: Payload
+    approach_height: float
+    robots: tuple[CellRobot, ...]
+    options: SolverOptions
+    sample_period_s: float
+    n_time_points: int
+    long_time_factor: float
+    commit_lead_s: float
+    demo_arrivals: tuple[int, float, float]
+
+    def robot_index(self, name: str) -> int:
+        for i, r in enumerate(self.robots):
+            if r.name == name:
+                return i
+        raise InvalidRequestError('robot', f'no robot {name!r} in cell {self.cell_id!r}')
+
+    # --- objects ---------------------------------------------------------------------------
+
+    def belt_coordinate(self, arrival: ObjectArrival, t: float) -> float:
+        """s(t) = s₀ + v (t − t_ref)."""
+        return arrival.position[0] + self.conveyor_in.speed * (t - arrival.reference_time)
+
+    def object_position(self, arrival: ObjectArrival, t: float) -> np.ndarray:
+        """p(t), the object's grasp point in the world at time ``t``."""
+        return self.conveyor_in.point(self.belt_coordinate(arrival, t), arrival.position[1])
+
+    def start_window(self, robot: int, arrival: ObjectArrival) -> tuple[float, float] | None:
+        """[t_in, t_out]: while ``arrival`` is inside the robot's picking area; None if the
+        belt stands still and the object is outside it."""
+        a, b = self.robots[robot].picking_area
+        s0, v, t0 = arrival.position[0], self.conveyor_in.speed, arrival.reference_time
+        if v == 0.0:
+            return (-math.inf, math.inf) if a <= s0 <= b else None
+        return t0 + (a - s0) / v, t0 + (b - s0) / v
+
+    def payload_of(self, arrival: ObjectArrival | None) -> Payload:
+        if arrival is None or arrival.mass is None or arrival.mass == self.payload.mass:
+            return self.payload
+        return dataclasses.replace(self.payload, mass=float(arrival.mass))
+
+    def demo_objects(self, reference_time: float) -> list[ObjectArrival]:
+        """The objects on conveyor 1 at the cell's start, as ObjectArrivals."""
+        count, first, spacing = self.demo_arrivals
+        return [ObjectArrival(f'object{j + 1}', j + 1, reference_time,
+                              (first - j * spacing, 0.0)) for j in range(count)]
+
+    # --- tasks -------------------------------------------------------------------------------
+
+    @property
+    def pick_waypoint(self) -> int:
+        """Index of the pick among a task's waypoints."""
+        return 2 if self.approach_height > 0.0 else 1
+
+    def task_waypoints(self, robot: int, *, from_home: bool,
+                       pick: np.ndarray | None = None) -> list[Waypoint]:
+        """The joint-space waypoints of a task: rest, above pick, pick (moving with the
+        belt), above place, place (rest); without the two waypoints above when
+        ``approach_height`` is 0. ``pick``: the world grasp point, by default the nominal
+        one.
+
+        Raises:
+            InfeasibleError: the pick pose is out of reach (names it).
+        """
+        r = self.robots[robot]
+        robot_model = r.robot.with_payload(self.payload)
+        pick = r.pick if pick is None else np.asarray(pick, dtype=float)
+        q_pick = _solve_pose(r, robot_model, pick, 'pick')
+        # Tool-frame twist of the belt's velocity at the pick (the gripper moves with it).
+        pose = robot_model.tool_pose(q_pick)
+        belt = r.robot.base_pose.rotation.T @ (self.conveyor_in.speed *
+                                               self.conveyor_in.direction)
+        twist = np.concatenate([pose.rotation.T @ belt, np.zeros(3)])
+        qd_pick = ik.joint_velocity(robot_model, q_pick, twist, field='pick')
+        start = r.home if from_home else r.place_configuration
+        path = [Waypoint(start), Waypoint(q_pick, qd_pick, 0.0),
+                Waypoint(r.place_configuration)]
+        if self.approach_height > 0.0:
+            up = np.array([0.0, 0.0, self.approach_height])
+            path.insert(1, Waypoint(_solve_pose(r, robot_model, pick + up, 'above pick'),
+                                    None, None))
+            path.insert(3, Waypoint(_solve_pose(r, robot_model, r.place + up, 'above place'),
+                                    None, None))
+        return path
+
+    def task_problem(self, robot: int, objective: Objective, *, from_home: bool,
+                     arrival: ObjectArrival | None = None, pick: np.ndarray | None = None,
+                     duration: Duration = Duration.free()) -> TrajectoryProblem:
+        """The optimization of robot ``robot``'s task on an object (by default the
+        nominal one at the nominal pick point)."""
+        r = self.robots[robot]
+        return TrajectoryProblem(r.robot.with_payload(self.payload_of(arrival)),
+                                 self.task_waypoints(robot, from_home=from_home, pick=pick),
+                                 objective, duration, self.options)
+
+
+# --- loading ---------------------------------------------------------------------------------
+
+def tool_orientation(robot: Robot, home: np.ndarray, target: np.ndarray) -> np.ndarray:
+    """The home tool orientation (world frame) turned about the vertical by the angle
+    between the home tool position and ``target`` as seen from the base."""
+    base = robot.base_pose
+    home_tool = base * robot.tool_pose(home)
+    turn = _azimuth(target - base.translation) - _azimuth(home_tool.translation -
+                                                          base.translation)
+    return pin.rpy.rpyToMatrix(0.0, 0.0, turn) @ home_tool.rotation
+
+
+def ik_seed(robot: Robot, home: np.ndarray, target: np.ndarray) -> np.ndarray:
+    """``home`` with the shoulder pan (joint 0) turned toward ``target`` (world)."""
+    base = robot.base_pose
+    home_tool = base * robot.tool_pose(home)
+    turn = _azimuth(target - base.translation) - _azimuth(home_tool.translation -
+                                                          base.translation)
+    seed = np.array(home, dtype=float)
+    seed[0] = (seed[0] + turn + math.pi) % (2 * math.pi) - math.pi
+    return np.clip(seed, robot.limits.position_min, robot.limits.position_max)
+
+
+def _azimuth(vector) -> float:
+    return math.atan2(vector[1], vector[0])
+
+
+def _solve_pose(r: CellRobot, robot: Robot, target: np.ndarray, what: str) -> np.ndarray:
+    """Joint positions with the tool at world position ``target``, pointing down."""
+    world = pin.SE3(tool_orientation(robot, r.home, target), np.asarray(target, dtype=float))
+    return ik.solve_ik(robot, robot.base_pose.inverse() * world,
+                       ik_seed(robot, r.home, target), field=f'{r.name}: {what}')
+
+
+def cell_path(name_or_path: str | Path) -> Path:
+    """A shipped cell by name (``config/cells/<name>.yaml``) or a path to a cell YAML."""
+    text = str(name_or_path)
+    if text.endswith(('.yaml', '.yml')):
+        return Path(text)
+    return config_dir() / 'cells' / f'{text}.yaml'
+
+
+def load_cell(name_or_path: str | Path) -> Cell:
+    """Load and check a cell YAML (format: config/cells/pick_and_place.yaml).
+
+    Raises:
+        ConfigError: naming the file and key of anything missing, malformed or
+            unreachable.
+    """
+    path = cell_path(name_or_path)
+    data = load_yaml_mapping(path, required=('cell_id', 'conveyor_in', 'conveyor_out',
+                                             'object', 'robots'))
+    where = lambda key: f'{path}: {key}'   # noqa: E731
+    try:
+        return _parse_cell(data, path, where)
+    except ConfigError:
+        raise
+    except EnergyPlannerError as error:
+        raise ConfigError(where(error.field), error.reason) from None
+
+
+def _parse_cell(data, path: Path, where) -> Cell:
+    conveyor_in = _conveyor(data['conveyor_in'], 'conveyor_in', where, moving=True)
+    conveyor_out = _conveyor(data['conveyor_out'], 'conveyor_out', where, moving=False)
+    obj = _mapping(data['object'], 'object', where, ('mass',))
+    try:
+        payload = Payload(_number(obj['mass'], 'object.mass', where),
+                          _vector(obj.get('center_of_mass', [0, 0, 0]), 3,
+                                  'object.center_of_mass', where),
+                          np.diag(_vector(obj.get('inertia_diag', [0, 0, 0]), 3,
+                                          'object.inertia_diag', where)))
+    except InvalidRequestError as error:
+        raise ConfigError(where('object'), error.reason) from None
+    height = _number(data.get('approach_height', 0.15), 'approach_height', where)
+    if height < 0.0:
+        raise ConfigError(where('approach_height'), 'must be >= 0 (0: no waypoints above)')
+    planning = _mapping(data.get('planning', {}), 'planning', where)
+    sample_period = _number(planning.pop('sample_period_s', 0.02), 'planning.sample_period_s',
+                            where)
+    fields = {f.name for f in dataclasses.fields(SolverOptions)}
+    unknown = sorted(set(planning) - fields)
+    if unknown:
+        raise ConfigError(where(f'planning.{unknown[0]}'), f'unknown option (known: '
+                                                          f'{", ".join(sorted(fields))})')
+    try:
+        options = SolverOptions(**planning)
+    except (InvalidRequestError, TypeError) as error:
+        raise ConfigError(where('planning'), str(error)) from None
+    scheduling = _mapping(data.get('scheduling', {}), 'scheduling', where)
+    arrivals = _mapping(data.get('arrivals', {}), 'arrivals', where)
+    robots_data = data['robots']
+    if not isinstance(robots_data, list) or not robots_data:
+        raise ConfigError(where('robots'), 'must be a non-empty list')
+    cell = Cell(
+        cell_id=str(data['cell_id']), conveyor_in=conveyor_in, conveyor_out=conveyor_out,
+        payload=payload, approach_height=height, robots=(), options=options,
+        sample_period_s=sample_period,
+        n_time_points=int(_number(scheduling.get('n_time_points', 200),
+                                  'scheduling.n_time_points', where)),
+        long_time_factor=_number(scheduling.get('long_time_factor', 3.0),
+                                 'scheduling.long_time_factor', where),
+        commit_lead_s=_number(scheduling.get('commit_lead_s', 1.0), 'scheduling.commit_lead_s',
+                              where),
+        demo_arrivals=(int(_number(arrivals.get('count', 0), 'arrivals.count', where)),
+                       _number(arrivals.get('first_position', 0.0), 'arrivals.first_position',
+                               where),
+                       _number(arrivals.get('spacing', 0.5), 'arrivals.spacing', where)))
+    robots, names = [], set()
+    for i, entry in enumerate(robots_data):
+        robot = _robot(cell, entry, f'robots[{i}]', path, where)
+        if robot.name in names:
+            raise ConfigError(where(f'robots[{i}].name'), f'duplicate robot {robot.name!r}')
+        names.add(robot.name)
+        robots.append(robot)
+    return dataclasses.replace(cell, robots=tuple(robots))
+
+
+def _robot(cell: Cell, entry, key: str, path: Path, where) -> CellRobot:
+    entry = _mapping(entry, key, where, ('name', 'model', 'base', 'home', 'picking_area',
+                                         'place'))
+    name = str(entry['name'])
+    if not name or not all(c.isalnum() or c == '_' for c in name):
+        raise ConfigError(where(f'{key}.name'), 'must be a non-empty name of letters, '
+                                                'digits and _ (it names ROS topics)')
+    model = str(entry['model'])
+    model_path = Path(model) if model.endswith(('.yaml', '.yml')) else robot_config(model)
+    if not model_path.is_absolute() and not model_path.exists():
+        model_path = path.parent / model_path
+    robot = load_robot(model_path)
+    base = _mapping(entry['base'], f'{key}.base', where, ('position',))
+    position = _vector(base['position'], 3, f'{key}.base.position', where)
+    yaw = _number(base.get('yaw', 0.0), f'{key}.base.yaw', where)
+    robot = robot.with_base_pose(pin.SE3(pin.rpy.rpyToMatrix(0.0, 0.0, yaw), position))
+    home = robot.check_configuration(_vector(entry['home'], robot.dof, f'{key}.home', where),
+                                     f'{key}.home')
+    area = _vector(entry['picking_area'], 2, f'{key}.picking_area', where)
+    if area[1] <= area[0]:
+        raise ConfigError(where(f'{key}.picking_area'), 'must be [a, b] with a < b')
+    place = _vector(entry['place'], 3, f'{key}.place', where)
+    pick = cell.conveyor_in.point(0.5 * (area[0] + area[1]))
+    draft = CellRobot(name, robot, home, (float(area[0]), float(area[1])), place, pick,
+                      home)
+    loaded = robot.with_payload(cell.payload)
+    try:
+        place_q = _solve_pose(draft, loaded, place, 'place')
+        up = np.array([0.0, 0.0, cell.approach_height])
+        for target, what in ((pick, 'pick'), (pick + up, 'above pick'),
+                             (place + up, 'above place')):
+            _solve_pose(draft, loaded, target, what)
+    except EnergyPlannerError as error:
+        raise ConfigError(where(key), f'{error.field}: {error.reason}') from None
+    return dataclasses.replace(draft, place_configuration=place_q)
+
+
+def _conveyor(entry, key, where, *, moving: bool) -> Conveyor:
+    entry = _mapping(entry, key, where, ('origin', 'direction') + (('speed',) if moving else ()))
+    origin = _vector(entry['origin'], 3, f'{key}.origin', where)
+    direction = _vector(entry['direction'], 3, f'{key}.direction', where)
+    if abs(direction[2]) > 1e-9 or np.linalg.norm(direction) < 1e-9:
+        raise ConfigError(where(f'{key}.direction'), 'must be a horizontal, non-zero vector')
+    speed = _number(entry.get('speed', 0.0), f'{key}.speed', where)
+    if speed < 0.0:
+        raise ConfigError(where(f'{key}.speed'), 'must be >= 0')
+    return Conveyor(origin, direction / np.linalg.norm(direction), speed)
+
+
+def _mapping(value, key, where, required=()) -> dict:
+    if not isinstance(value, dict):
+        raise ConfigError(where(key), 'must be a mapping')
+    for name in required:
+        if name not in value:
+            raise ConfigError(where(f'{key}.{name}'), 'missing')
+    return dict(value)
+
+
+def _number(value, key, where) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or \
+            not math.isfinite(value):
+        raise ConfigError(where(key), f'must be a finite number, got {value!r}')
+    return float(value)
+
+
+def _vector(value, n, key, where) -> np.ndarray:
+    if not isinstance(value, (list, tuple)) or len(value) != n:
+        raise ConfigError(where(key), f'must be a list of {n} numbers')
+    return np.array([_number(v, f'{key}[{i}]', where) for i, v in enumerate(value)])

@@ -1,0 +1,474 @@
+"""Online energy-optimal scheduling of a pick-and-place cell (thesis 4.4, and the on-line
+scheduling the thesis names as future work).
+
+Objects arrive on conveyor 1 (``cell.ObjectArrival``). On every re-plan, at cell time
+``now``:
+
+1. Tasks that start before ``now + commit_lead_s`` are committed: they keep their robot,
+   times and trajectory, and their robot is busy until they finish, at its place pose.
+2. Every other object becomes a task of the dynamic program (``scheduler.schedule``):
+   robot i may take object j if j is in its picking area while i is free (the start
+   window, ``Cell.start_window``, cut to the robot's free time and to ``now +
+   commit_lead_s``); its cost is the cost model C*(T) of the robot's task — from its
+   home for a robot that has not moved yet (the thesis's extra state), from its place
+   pose otherwise. Idle time costs the holding power of the place pose. Objects that no
+   robot can take in time are reported, with the reason; nothing else is dropped.
+3. Each scheduled task is optimized at its chosen execution time T (the energy of the
+   schedule is that of these trajectories, not of the models). The pick point follows
+   the object: the motion is planned to the object's position at the predicted pick
+   time, and re-planned to its position at the planned pick time until the two agree
+   within ``PICK_TOLERANCE_M`` (at most ``PICK_ITERATIONS`` solves; each continues from
+   the previous one).
+4. Timelines: each robot holds its home pose until its first task, then runs its tasks
+   and holds its place pose between them; idle energy is the holding energy
+   (``evaluate.idle_energy``) of every interval without motion over the schedule's
+   horizon.
+
+The baseline (thesis Table 4.1, "Reflexxes"): every task through the same joint
+waypoints by the time-optimal jerk-limited trajectory (Ruckig), timed so that it picks
+at the same moment as ours, with the idle energy of the same horizon counted (the
+thesis left it out as α).
+
+The core is pure Python; the scheduler node supplies ROS-backed ``ModelSource`` and
+``Planner``.
+"""
+from __future__ import annotations
+
+import dataclasses
+import logging
+import math
+from dataclasses import dataclass
+from typing import Protocol
+
+import numpy as np
+
+from energy_planner.cell import Cell, ObjectArrival
+from energy_planner.errors import EnergyPlannerError
+from energy_planner.scheduling.build import LocalSolver, build_cost_model
+from energy_planner.scheduling.cost_model import CostModel
+from energy_planner.scheduling.scheduler import (AssumptionError, RobotTask,
+                                                 SchedulingProblem, schedule)
+from energy_planner.trajectory import evaluate
+from energy_planner.trajectory.baseline import time_optimal
+from energy_planner.trajectory.objective import Objective
+from energy_planner.trajectory.optimizer import plan
+from energy_planner.trajectory.problem import Duration, TrajectoryProblem
+
+log = logging.getLogger(__name__)
+
+PICK_TOLERANCE_M = 0.005
+PICK_ITERATIONS = 3
+# First guess of the pick's passing time as a fraction of the task's duration, until a
+# robot's first planned task gives its own.
+DEFAULT_PICK_FRACTION = 0.35
+
+
+# --- what the scheduler is given --------------------------------------------------------------
+
+@dataclass(frozen=True)
+class Motion:
+    """An optimized motion.
+
+    Attributes:
+        samples: q, q̇, q̈ from t = 0 to its duration.
+        torques: The planned joint torques at the samples, shape (N, dof).
+        cost: Its energy by the exact formulas.
+        waypoint_times: When it passes each waypoint [s from its start].
+        warm_start: Whatever the planner needs to continue from it.
+    """
+
+    samples: evaluate.SampledTrajectory
+    torques: np.ndarray
+    cost: float
+    waypoint_times: np.ndarray
+    warm_start: object = None
+
+
+class PlanningFailed(Exception):
+    """A task's optimization failed; the message says why."""
+
+
+class ModelSource(Protocol):
+    def model(self, problem: TrajectoryProblem, task_id: str) -> CostModel: ...
+
+
+class Planner(Protocol):
+    def plan(self, problem: TrajectoryProblem, warm: Motion | None) -> Motion: ...
+
+
+class LocalModels:
+    """Cost models built in this process (``build.build_cost_model``), kept per task."""
+
+    def __init__(self, long_time_factor: float):
+        self.long_time_factor = long_time_factor
+        self._models: dict[str, CostModel] = {}
+
+    def model(self, problem, task_id):
+        if task_id not in self._models:
+            self._models[task_id] = build_cost_model(problem, LocalSolver(),
+                                                     long_time_factor=self.long_time_factor)
+        return self._models[task_id]
+
+
+class LocalPlanner:
+    """Motions from ``optimizer.plan`` in this process."""
+
+    def __init__(self, sample_period_s: float):
+        self.sample_period_s = sample_period_s
+
+    def plan(self, problem, warm):
+        initial = None
+        if warm is not None and warm.warm_start is not None:
+            reduced, durations = warm.warm_start
+            initial = [problem.layout.warm_start(reduced, durations),
+                       problem.layout.initial_guess()]
+        result = plan(problem, initial=initial)
+        if not result.success:
+            raise PlanningFailed(f'{result.status.value}: {result.message}')
+        trajectory = result.trajectory
+        samples = trajectory.sample(evaluate.periodic_grid(trajectory.duration,
+                                                           self.sample_period_s))
+        torques = evaluate.joint_torques(result.robot, samples.q, samples.qd, samples.qdd)
+        return Motion(samples, torques, result.cost, trajectory.waypoint_times,
+                      (trajectory.reduced, trajectory.durations))
+
+
+# --- what it produces -------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class TaskPlan:
+    """One object's task as planned.
+
+    Attributes:
+        arrival: The object.
+        robot: Index of the robot in ``cell.robots``.
+        from_home: The robot's first motion, from its home pose.
+        start_s, duration_s: On the cell's clock [s].
+        pick_time_s: When the tool reaches the object [s, cell clock].
+        pick_coordinate: Belt coordinate of the object at the pick [m] (inside the
+            picking area or not).
+        pick_offset_m: How far the object is from the planned grasp point at the pick
+            (≤ ``PICK_TOLERANCE_M`` unless the iterations ran out).
+        predicted_energy: C*(duration) of the cost model.
+        motion: The optimized motion.
+        waypoints: Its joint waypoints, shape (5, dof) (for the baseline).
+        committed: Started, or about to: no longer re-planned.
+    """
+
+    arrival: ObjectArrival
+    robot: int
+    from_home: bool
+    start_s: float
+    duration_s: float
+    pick_time_s: float
+    pick_coordinate: float
+    pick_offset_m: float
+    predicted_energy: float
+    motion: Motion
+    waypoints: np.ndarray
+    committed: bool = False
+
+    @property
+    def finish_s(self) -> float:
+        return self.start_s + self.duration_s
+
+    @property
+    def object_id(self) -> str:
+        return self.arrival.object_id
+
+    @property
+    def realized_energy(self) -> float:
+        return self.motion.cost
+
+
+@dataclass(frozen=True)
+class Unschedulable:
+    arrival: ObjectArrival
+    reason: str
+
+
+@dataclass(frozen=True)
+class Timeline:
+    """A robot's whole motion: samples on the cell's clock and the planned torques."""
+
+    samples: evaluate.SampledTrajectory
+    torques: np.ndarray
+
+    @property
+    def t(self):
+        return self.samples.t
+
+    @property
+    def q(self):
+        return self.samples.q
+
+    @property
+    def qd(self):
+        return self.samples.qd
+
+
+@dataclass(frozen=True)
+class CellSchedule:
+    """The cell's plan after a re-plan.
+
+    Attributes:
+        objective: What the tasks minimize.
+        tasks: Every planned task (committed ones included), by start time.
+        unscheduled: Objects no robot can take, with the reason.
+        timelines: Per robot name (none without tasks).
+        horizon: [begin, end] of the energy accounting [s, cell clock].
+        predicted_energy, realized_energy: Σ over the tasks of C*(T) and of the
+            optimized trajectories' energy.
+        idle_energy: Holding still between motions over the horizon.
+        baseline_motion_energy, baseline_idle_energy: The time-optimal baseline's.
+        missing_sequences, duplicate_sequences: Detected in the arrivals.
+        optimal: False when the instance violated an assumption of the thesis (the
+            schedule is feasible, optimal only under the assumptions); see ``message``.
+        message: What happened, in words.
+    """
+
+    objective: Objective
+    tasks: tuple[TaskPlan, ...]
+    unscheduled: tuple[Unschedulable, ...]
+    timelines: dict
+    horizon: tuple[float, float]
+    predicted_energy: float
+    realized_energy: float
+    idle_energy: float
+    baseline_motion_energy: float
+    baseline_idle_energy: float
+    missing_sequences: tuple[int, ...]
+    duplicate_sequences: tuple[int, ...]
+    optimal: bool
+    message: str
+
+    @property
+    def total_energy(self) -> float:
+        return self.realized_energy + self.idle_energy
+
+    @property
+    def baseline_energy(self) -> float:
+        return self.baseline_motion_energy + self.baseline_idle_energy
+
+
+# --- the scheduler ----------------------------------------------------------------------------
+
+class CellScheduler:
+    """The online scheduler of one cell and objective (see the module docstring)."""
+
+    def __init__(self, cell: Cell, objective: Objective, models: ModelSource,
+                 planner: Planner, *, n_time_points: int | None = None,
+                 commit_lead_s: float | None = None):
+        if objective is Objective.TIME:
+            raise ValueError('a cell is scheduled for an energy objective, not time')
+        self.cell = cell
+        self.objective = objective
+        self.models = models
+        self.planner = planner
+        self.n_time_points = n_time_points or cell.n_time_points
+        self.commit_lead_s = cell.commit_lead_s if commit_lead_s is None else commit_lead_s
+        self.arrivals: dict[int, ObjectArrival] = {}
+        self.missing: set[int] = set()
+        self.duplicates: list[int] = []
+        self.committed: list[TaskPlan] = []
+        self.tentative: list[TaskPlan] = []
+        self._pick_fraction = [DEFAULT_PICK_FRACTION] * len(cell.robots)
+        self._realized: dict[tuple, TaskPlan] = {}
+
+    # --- arrivals --------------------------------------------------------------------------
+
+    def add(self, arrival: ObjectArrival) -> str | None:
+        """Accept an arrival; a duplicate sequence number is refused, a gap remembered.
+        Returns a warning for the log, or None."""
+        seq = arrival.sequence
+        if seq in self.arrivals:
+            self.duplicates.append(seq)
+            return f'duplicate sequence {seq} (object {arrival.object_id!r}) ignored'
+        warning = None
+        if self.arrivals:
+            last = max(self.arrivals)
+            if seq > last + 1:
+                gap = set(range(last + 1, seq))
+                self.missing |= gap
+                warning = f'sequence gap: {min(gap)}..{max(gap)} missing before {seq}'
+        self.missing.discard(seq)
+        self.arrivals[seq] = arrival
+        return warning
+
+    # --- re-planning -----------------------------------------------------------------------
+
+    def replan(self, now: float) -> CellSchedule:
+        """Commit what starts before ``now + commit_lead_s``, schedule the rest, and
+        optimize the scheduled tasks (see the module docstring)."""
+        lead = now + self.commit_lead_s
+        for task in self.tentative:
+            if task.start_s < lead:
+                self.committed.append(dataclasses.replace(task, committed=True))
+        done = {t.arrival.sequence for t in self.committed}
+        pending = [a for s, a in sorted(self.arrivals.items()) if s not in done]
+        tasks, unscheduled, optimal, message = self._schedule(pending, lead)
+        self.tentative = tasks
+        return self._result(unscheduled, optimal, message)
+
+    def _task_id(self, robot: int, from_home: bool) -> str:
+        where = 'home' if from_home else 'place'
+        return (f'{self.cell.cell_id}/{self.cell.robots[robot].name}/from_{where}/'
+                f'{self.objective.value}')
+
+    def _model(self, robot: int, from_home: bool) -> CostModel:
+        problem = self.cell.task_problem(robot, self.objective, from_home=from_home)
+        return self.models.model(problem, self._task_id(robot, from_home))
+
+    def _schedule(self, pending, lead):
+        cell = self.cell
+        if not pending:
+            return [], [], True, 'nothing to schedule'
+        free_from, at_home = [], []
+        for i in range(len(cell.robots)):
+            mine = [t for t in self.committed if t.robot == i]
+            free_from.append(max((t.finish_s for t in mine), default=-math.inf))
+            at_home.append(not mine)
+        pairs, reasons, windows = {}, {}, {}
+        for j, arrival in enumerate(pending):
+            for i in range(len(cell.robots)):
+                window = cell.start_window(i, arrival)
+                if window is None:
+                    reasons.setdefault(j, []).append(f'{cell.robots[i].name}: the belt '
+                                                     f'stands still outside its area')
+                    continue
+                lo, hi = max(window[0], free_from[i], lead), window[1]
+                if hi < lo:
+                    reasons.setdefault(j, []).append(
+                        f'{cell.robots[i].name}: leaves the picking area at {hi:.2f} s, '
+                        f'before the robot can start ({lo:.2f} s)')
+                    continue
+                windows[(i, j)] = (lo, hi)
+        origin = min((w[0] for w in windows.values()), default=lead)
+        for (i, j), (lo, hi) in windows.items():
+            model = self._model(i, False)
+            first = self._model(i, True) if at_home[i] else None
+            shortest = model.t_min_s if first is None else max(model.t_min_s, first.t_min_s)
+            longest = model.t_max_s if first is None else min(model.t_max_s, first.t_max_s)
+            pairs[(i, j)] = RobotTask(cost=model, first_cost=first, start_min=lo - origin,
+                                      start_max=hi - origin, min_duration=shortest,
+                                      max_duration=longest)
+        unscheduled = [Unschedulable(pending[j], '; '.join(r)) for j, r in reasons.items()
+                       if not any(k[1] == j for k in pairs)]
+        if not pairs:
+            return [], unscheduled, True, 'no object can be taken by any robot'
+        completion = max(p.start_max + p.max_duration for p in pairs.values())
+        idle_power = tuple(evaluate.idle_energy(r.robot, r.place_configuration, 1.0,
+                                                self.objective) for r in cell.robots)
+        problem = SchedulingProblem(len(cell.robots), len(pending), pairs, completion,
+                                    self.n_time_points, idle_power)
+        optimal, message = True, ''
+        try:
+            result = schedule(problem, allow_unscheduled=True)
+        except AssumptionError as error:
+            optimal, message = False, str(error)
+            log.warning('%s', message)
+            result = schedule(problem, check=False, allow_unscheduled=True)
+        planned = {t.task for t in result.tasks}
+        unscheduled += [Unschedulable(pending[u.task], u.reason) for u in result.unscheduled
+                        if u.task not in planned and
+                        all(x.arrival is not pending[u.task] for x in unscheduled)]
+        tasks = []
+        for t in sorted(result.tasks, key=lambda t: t.start_s):
+            arrival = pending[t.task]
+            try:
+                tasks.append(self._realize(arrival, t.robot, t.first_motion and at_home[t.robot],
+                                           origin + t.start_s, t.duration_s, t.cost))
+            except (PlanningFailed, EnergyPlannerError) as error:
+                unscheduled.append(Unschedulable(arrival, f'{cell.robots[t.robot].name}: '
+                                                          f'the task at T = {t.duration_s:.3g} '
+                                                          f's could not be planned: {error}'))
+        return tasks, unscheduled, optimal, message or result.message
+
+    def _realize(self, arrival, robot, from_home, start, duration, predicted) -> TaskPlan:
+        """The task optimized at ``duration``, with the pick point on the object."""
+        key = (robot, arrival.sequence, from_home, round(start, 6), round(duration, 6))
+        if key in self._realized:
+            return self._realized[key]
+        cell, motion = self.cell, None
+        pick_time = start + self._pick_fraction[robot] * duration
+        for _ in range(PICK_ITERATIONS):
+            problem = cell.task_problem(robot, self.objective, from_home=from_home,
+                                        arrival=arrival,
+                                        pick=cell.object_position(arrival, pick_time),
+                                        duration=Duration.given(duration))
+            motion = self.planner.plan(problem, motion)
+            planned = start + float(motion.waypoint_times[cell.pick_waypoint])
+            offset = cell.conveyor_in.speed * abs(planned - pick_time)
+            pick_time = planned
+            if offset <= PICK_TOLERANCE_M:
+                break
+        self._pick_fraction[robot] = (pick_time - start) / duration
+        task = TaskPlan(arrival, robot, from_home, start, duration, pick_time,
+                        cell.belt_coordinate(arrival, pick_time), offset, float(predicted),
+                        motion, np.array([w.position for w in problem.waypoints]))
+        self._realized[key] = task
+        return task
+
+    # --- the result ------------------------------------------------------------------------
+
+    def _result(self, unscheduled, optimal, message) -> CellSchedule:
+        tasks = tuple(sorted(self.committed + self.tentative, key=lambda t: t.start_s))
+        baseline = [self._baseline(t) for t in tasks]
+        starts = [t.start_s for t in tasks] + [b[0] for b in baseline]
+        ends = [t.finish_s for t in tasks] + [b[0] + b[1] for b in baseline]
+        horizon = (min(starts), max(ends)) if tasks else (0.0, 0.0)
+        timelines, idle, baseline_idle = {}, 0.0, 0.0
+        for i, r in enumerate(self.cell.robots if tasks else ()):
+            mine = [k for k, t in enumerate(tasks) if t.robot == i]
+            timelines[r.name] = self._timeline(i, [tasks[k] for k in mine], horizon)
+            idle += self._idle(i, [(tasks[k].start_s, tasks[k].duration_s) for k in mine],
+                               horizon)
+            baseline_idle += self._idle(i, [baseline[k][:2] for k in mine], horizon)
+        return CellSchedule(
+            objective=self.objective, tasks=tasks, unscheduled=tuple(unscheduled),
+            timelines=timelines, horizon=horizon,
+            predicted_energy=float(sum(t.predicted_energy for t in tasks)),
+            realized_energy=float(sum(t.realized_energy for t in tasks)),
+            idle_energy=idle, baseline_motion_energy=float(sum(b[2] for b in baseline)),
+            baseline_idle_energy=baseline_idle,
+            missing_sequences=tuple(sorted(self.missing)),
+            duplicate_sequences=tuple(self.duplicates), optimal=optimal, message=message)
+
+    def _baseline(self, task: TaskPlan) -> tuple[float, float, float]:
+        """(start, duration, energy) of the task done time-optimally (Ruckig) through
+        the same waypoints, picking at the same moment."""
+        robot = self.cell.robots[task.robot].robot.with_payload(
+            self.cell.payload_of(task.arrival))
+        fastest = time_optimal(robot, task.waypoints)
+        samples = fastest.sample(evaluate.uniform_grid(fastest.duration))
+        energy = evaluate.cost(robot, self.objective, samples)
+        start = task.pick_time_s - float(fastest.waypoint_times[self.cell.pick_waypoint])
+        return start, fastest.duration, energy
+
+    def _idle(self, robot: int, motions, horizon) -> float:
+        """Holding energy of robot ``robot`` over ``horizon`` outside ``motions``
+        ((start, duration) pairs): at home before the first, at the place pose after."""
+        r = self.cell.robots[robot]
+        begin, end = horizon
+        energy, t, pose = 0.0, begin, r.home
+        for start, duration in sorted(motions):
+            energy += evaluate.idle_energy(r.robot, pose, max(start - t, 0.0), self.objective)
+            t, pose = start + duration, r.place_configuration
+        return energy + evaluate.idle_energy(r.robot, pose, max(end - t, 0.0), self.objective)
+
+    def _timeline(self, robot: int, tasks, horizon) -> Timeline:
+        """Home from ``horizon[0]``, each task's samples, the place pose to
+        ``horizon[1]``; between tasks the robot holds still (two equal points)."""
+        r, dof = self.cell.robots[robot], self.cell.robots[robot].robot.dof
+        rest = lambda t, q: (np.array([t]), q[None, :], np.zeros((1, dof)),   # noqa: E731
+                             np.zeros((1, dof)), r.robot.gravity_torque(q)[None, :])
+        parts = [rest(horizon[0], r.home)]
+        for task in tasks:
+            s = task.motion.samples
+            parts.append((task.start_s + s.t, s.q, s.qd, s.qdd, task.motion.torques))
+        last = tasks[-1].motion.samples.q[-1] if tasks else r.home
+        parts.append(rest(horizon[1], last))
+        t, q, qd, qdd, tau = (np.concatenate([p[k] for p in parts]) for k in range(5))
+        keep = np.concatenate([[True], np.diff(t) > 1e-9])
+        return Timeline(evaluate.SampledTrajectory(t[keep], q[keep], qd[keep], qdd[keep]),
+                        tau[keep])
