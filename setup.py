@@ -27,6 +27,7 @@ setup(
         'console_scripts': [
             'trajectory_service = energy_planner.nodes.trajectory_service:main',
             'cost_model = energy_planner.nodes.cost_model:main',
+            'scheduler = energy_planner.nodes.scheduler:main',
             'energy-planner = energy_planner.cli:main',
         ],
     },

@@ -1,0 +1,286 @@
+"""scheduler: online energy-optimal scheduling of a pick-and-place cell (thesis 4.4).
+
+Subscribes to ``object_arrivals`` (ObjectArrival; reliable, keep-all: a burst from a PLC
+bridge is queued, not dropped). Arrivals are batched for ``batch_window_s``; then the
+tasks not yet started are re-scheduled (``scheduling.cell_schedule.CellScheduler``):
+cost models come from the cost_model node (its ``build_cost_model`` action; cached
+there), the trajectories at the chosen times from the trajectory_service workers (their
+PlanTrajectory actions). Publishes each robot's timeline on ``<robot>/joint_trajectory``
+(trajectory_msgs/JointTrajectory; header stamp = its absolute start, effort = planned
+torques) and the whole Schedule on ``schedule``; both reliable and transient_local.
+
+The cell clock is this node's ROS clock in seconds; ObjectArrival.reference_time is on it.
+An arrival with a bad field is refused with a log line naming the field; duplicate and
+missing sequence numbers are reported on the Schedule; an object no robot can take in
+time is reported as UNSCHEDULABLE with the reason.
+"""
+from __future__ import annotations
+
+import math
+import threading
+
+from builtin_interfaces.msg import Time
+from energy_planner_msgs.action import BuildCostModel
+from energy_planner_msgs.msg import ObjectArrival as ObjectArrivalMsg
+from energy_planner_msgs.msg import Schedule as ScheduleMsg
+from energy_planner_msgs.msg import ScheduledTask as ScheduledTaskMsg
+from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.action import ActionClient
+from rclpy.callback_groups import ReentrantCallbackGroup
+from rclpy.node import Node
+from trajectory_msgs.msg import JointTrajectory
+
+from energy_planner.cell import ObjectArrival, load_cell
+from energy_planner.errors import EnergyPlannerError, InvalidRequestError
+from energy_planner.nodes import conversions, qos, runtime
+from energy_planner.nodes.cost_model import Canceled, WorkerPool, _wait
+from energy_planner.scheduling.build import SolveFailed
+from energy_planner.scheduling.cell_schedule import (CellSchedule, CellScheduler, Motion,
+                                                     PlanningFailed)
+from energy_planner.trajectory import evaluate
+from energy_planner.trajectory.objective import Objective
+
+
+class RosModels:
+    """``cell_schedule.ModelSource`` over the cost_model node's BuildCostModel action."""
+
+    def __init__(self, node: Node, action: str, timeout_s: float, group):
+        self.client = ActionClient(node, BuildCostModel, action, callback_group=group)
+        self.action, self.timeout_s, self.node = action, timeout_s, node
+        self._models = {}
+
+    def model(self, problem, task_id):
+        if task_id in self._models:
+            return self._models[task_id]
+        if not self.client.wait_for_server(timeout_sec=5.0):
+            raise PlanningFailed(f'cost model {task_id!r}: action {self.action!r} not '
+                                 f'available')
+        goal = BuildCostModel.Goal(task_id=task_id,
+                                   problem=conversions.problem_to_msg(problem))
+        stop = lambda: not self.node.context.ok()   # noqa: E731
+        try:
+            handle = _wait(self.client.send_goal_async(goal), self.timeout_s, stop)
+            if handle is None or not handle.accepted:
+                raise PlanningFailed(f'cost model {task_id!r}: goal not accepted')
+            response = _wait(handle.get_result_async(), self.timeout_s, stop)
+        except Canceled:
+            raise PlanningFailed(f'cost model {task_id!r}: shutting down') from None
+        if response is None:
+            raise PlanningFailed(f'cost model {task_id!r}: no result within '
+                                 f'{self.timeout_s:g} s')
+        if not response.result.success:
+            raise PlanningFailed(f'cost model {task_id!r}: {response.result.message}')
+        model = conversions.cost_model_from_msg(response.result.model)
+        self._models[task_id] = model
+        return model
+
+
+class RosPlanner:
+    """``cell_schedule.Planner`` over the trajectory_service workers."""
+
+    def __init__(self, node: Node, pool: WorkerPool, sample_period_s: float):
+        self.node, self.pool, self.sample_period_s = node, pool, sample_period_s
+
+    def plan(self, problem, warm):
+        msg = conversions.problem_to_msg(problem)
+        msg.options.sample_period_s = self.sample_period_s
+        msg.options.skip_baseline = True
+        if warm is not None and warm.warm_start is not None:
+            k, coordinates, durations = warm.warm_start
+            msg.options.warm_start_interior_control_points = k
+            msg.options.warm_start_spline_coordinates = coordinates
+            msg.options.warm_start_sector_durations_s = durations
+        try:
+            plan = self.pool.solve(msg, f'T = {problem.duration.value:.4g} s',
+                                   lambda: False).plan
+        except SolveFailed as error:
+            raise PlanningFailed(str(error)) from None
+        samples, tau = conversions.samples_from_joint_trajectory(plan.trajectory)
+        return Motion(samples, tau, plan.cost, list(plan.waypoint_times_s),
+                      (plan.interior_control_points, list(plan.spline_coordinates),
+                       list(plan.sector_durations_s)))
+
+
+class SchedulerNode(Node):
+    """Schedules the cell's objects as they arrive."""
+
+    def __init__(self, **kwargs):
+        super().__init__('scheduler', **kwargs)
+        self.declare_parameter('cell', 'pick_and_place', ParameterDescriptor(
+            description='Shipped cell name (config/cells/<name>.yaml) or path to a cell YAML'))
+        self.declare_parameter('objective', 'energy_loss', ParameterDescriptor(
+            description='effort | energy_loss | energy_loss_shared_bus'))
+        self.declare_parameter('cost_model_action', 'build_cost_model', ParameterDescriptor(
+            description='BuildCostModel action of the cost_model node'))
+        self.declare_parameter('workers', ['plan_trajectory'], ParameterDescriptor(
+            description='PlanTrajectory action names of the trajectory_service workers'))
+        self.declare_parameter('batch_window_s', 0.5, ParameterDescriptor(
+            description='Arrivals within this time are scheduled together'))
+        self.declare_parameter('n_time_points', 0, ParameterDescriptor(
+            description='N_t of the dynamic program; 0: the cell file\'s'))
+        self.declare_parameter('solve_timeout_s', 600.0, ParameterDescriptor(
+            description='How long one cost-model build or trajectory solve may take'))
+
+        objective = self.get_parameter('objective').value
+        runtime.check_parameter('objective', objective, objective in (
+            'effort', 'energy_loss', 'energy_loss_shared_bus'),
+            'must be effort, energy_loss or energy_loss_shared_bus')
+        self.batch_window_s = float(self.get_parameter('batch_window_s').value)
+        runtime.check_parameter('batch_window_s', self.batch_window_s,
+                                0 <= self.batch_window_s < math.inf, 'must be finite and >= 0')
+        n_time_points = int(self.get_parameter('n_time_points').value)
+        runtime.check_parameter('n_time_points', n_time_points,
+                                n_time_points == 0 or n_time_points >= 2, 'must be 0 or >= 2')
+        timeout_s = float(self.get_parameter('solve_timeout_s').value)
+        runtime.check_parameter('solve_timeout_s', timeout_s, 0 < timeout_s < math.inf,
+                                'must be finite and > 0')
+        self.cell = load_cell(self.get_parameter('cell').value)
+
+        group = ReentrantCallbackGroup()
+        self.pool = WorkerPool(self, self.get_parameter('workers').value, timeout_s, group)
+        self.core = CellScheduler(
+            self.cell, Objective(objective),
+            RosModels(self, self.get_parameter('cost_model_action').value, timeout_s, group),
+            RosPlanner(self, self.pool, self.cell.sample_period_s),
+            n_time_points=n_time_points or None)
+        self.schedule_publisher = self.create_publisher(ScheduleMsg, 'schedule', qos.LATEST)
+        self.timeline_publishers = {
+            r.name: self.create_publisher(JointTrajectory, f'{r.name}/joint_trajectory',
+                                          qos.LATEST) for r in self.cell.robots}
+        self.create_subscription(ObjectArrivalMsg, 'object_arrivals', self._on_arrival,
+                                 qos.ARRIVALS, callback_group=group)
+        self._lock = threading.Lock()          # the core's state
+        self._wake = threading.Event()
+        self._stopping = False
+        self._thread = threading.Thread(target=self._run, name='scheduler', daemon=True)
+        self._thread.start()
+        self.get_logger().info(
+            f'cell {self.cell.cell_id!r}: robots {[r.name for r in self.cell.robots]}, '
+            f'objective {objective}')
+
+    def destroy_node(self):
+        self._stopping = True
+        self._wake.set()
+        self._thread.join(timeout=5.0)
+        self.pool.destroy()
+        super().destroy_node()
+
+    def now_s(self) -> float:
+        return self.get_clock().now().nanoseconds * 1e-9
+
+    # --- arrivals ----------------------------------------------------------------------------
+
+    def _on_arrival(self, msg: ObjectArrivalMsg):
+        try:
+            arrival = arrival_from_msg(msg)
+        except InvalidRequestError as error:
+            self.get_logger().error(f'object_arrivals: refused sequence {msg.sequence}: '
+                                    f'{error}')
+            return
+        with self._lock:
+            warning = self.core.add(arrival)
+        if warning:
+            self.get_logger().warning(f'object_arrivals: {warning}')
+        self._wake.set()
+
+    def _run(self):
+        while self.context.ok() and not self._stopping:
+            if not self._wake.wait(0.2) or self._stopping:
+                continue
+            # Let the rest of a burst come in, then schedule the whole batch.
+            threading.Event().wait(self.batch_window_s)
+            self._wake.clear()
+            try:
+                with self._lock:
+                    result = self.core.replan(self.now_s())
+            except (PlanningFailed, EnergyPlannerError) as error:
+                self.get_logger().error(f're-planning failed: {error}')
+                continue
+            except Exception as error:   # the node keeps scheduling later arrivals
+                if not self._stopping:
+                    self.get_logger().error(f're-planning failed: {error!r}')
+                continue
+            self._publish(result)
+
+    def _publish(self, result: CellSchedule):
+        msg = schedule_to_msg(result, self.cell, self.now_s())
+        for name, timeline in zip(msg.robot_ids, msg.timelines):
+            self.timeline_publishers[name].publish(timeline)
+        self.schedule_publisher.publish(msg)
+        for dropped in result.unscheduled:
+            self.get_logger().warning(f'object {dropped.arrival.object_id!r} '
+                                      f'(sequence {dropped.arrival.sequence}) unschedulable: '
+                                      f'{dropped.reason}')
+        self.get_logger().info(
+            f'schedule: {len(result.tasks)} tasks, {len(result.unscheduled)} unschedulable; '
+            f'energy {result.realized_energy:.2f} + idle {result.idle_energy:.2f} vs '
+            f'time-optimal {result.baseline_energy:.2f}')
+
+
+# --- messages ---------------------------------------------------------------------------------
+
+def _seconds(stamp: Time) -> float:
+    return stamp.sec + stamp.nanosec * 1e-9
+
+
+def _stamp(seconds: float) -> Time:
+    nanoseconds = int(round(seconds * 1e9))
+    return Time(sec=nanoseconds // 1_000_000_000, nanosec=nanoseconds % 1_000_000_000)
+
+
+def arrival_from_msg(msg: ObjectArrivalMsg) -> ObjectArrival:
+    """Raises InvalidRequestError naming the bad field."""
+    if not msg.object_id:
+        raise InvalidRequestError('object_id', 'must not be empty')
+    position = (msg.position.x, msg.position.y)
+    if not all(math.isfinite(v) for v in position):
+        raise InvalidRequestError('position', 'must be finite')
+    if not (math.isfinite(msg.mass) and msg.mass >= 0.0):
+        raise InvalidRequestError('mass', 'must be finite and >= 0 (0: the cell default)')
+    return ObjectArrival(msg.object_id, int(msg.sequence), _seconds(msg.reference_time),
+                         position, msg.mass or None)
+
+
+def schedule_to_msg(result: CellSchedule, cell, now_s: float) -> ScheduleMsg:
+    msg = ScheduleMsg()
+    msg.header.stamp = _stamp(now_s)
+    msg.objective = conversions.OBJECTIVE_CODES[result.objective]
+    for task in result.tasks:
+        status = ScheduledTaskMsg.SCHEDULED
+        if task.finish_s <= now_s:
+            status = ScheduledTaskMsg.DONE
+        elif task.start_s <= now_s:
+            status = ScheduledTaskMsg.STARTED
+        msg.tasks.append(ScheduledTaskMsg(
+            object_id=task.object_id, sequence=task.arrival.sequence,
+            robot_id=cell.robots[task.robot].name, status=status,
+            start=_stamp(task.start_s), finish=_stamp(task.finish_s),
+            execution_time_s=task.duration_s, predicted_energy=task.predicted_energy,
+            realized_energy=task.realized_energy))
+    for dropped in result.unscheduled:
+        msg.tasks.append(ScheduledTaskMsg(object_id=dropped.arrival.object_id,
+                                          sequence=dropped.arrival.sequence,
+                                          status=ScheduledTaskMsg.UNSCHEDULABLE,
+                                          reason=dropped.reason))
+    for r in cell.robots:
+        timeline = result.timelines.get(r.name)
+        if timeline is None:
+            continue
+        samples = timeline.samples
+        relative = evaluate.SampledTrajectory(samples.t - samples.t[0], samples.q, samples.qd,
+                                              samples.qdd)
+        trajectory = conversions.joint_trajectory_msg(r.robot, relative, timeline.torques)
+        trajectory.header.stamp = _stamp(float(samples.t[0]))
+        msg.robot_ids.append(r.name)
+        msg.timelines.append(trajectory)
+    msg.predicted_energy = result.predicted_energy
+    msg.realized_energy = result.realized_energy
+    msg.idle_energy = result.idle_energy
+    msg.baseline_energy = result.baseline_energy
+    msg.missing_sequences = list(result.missing_sequences)
+    msg.duplicate_sequences = list(result.duplicate_sequences)
+    return msg
+
+
+def main(args=None):
+    runtime.main(SchedulerNode, 'scheduler', args)
