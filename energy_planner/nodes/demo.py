@@ -1,8 +1,18 @@
-"""`make demo`: the trajectory_service node answering planning requests over DDS.
+"""`make demo`: the pick-and-place cell of thesis 4.4, run by the three nodes over DDS.
 
-Starts the installed ``trajectory_service`` executable as its own process, sends it the
-motions of ``config/problems/ur10_demo.yaml`` as PlanTrajectory requests, prints each
-plan against the time-optimal baseline at equal duration, and draws each trajectory.
+Starts, each as its own process: two trajectory_service workers (namespaces worker1,
+worker2), the cost_model node (building on both workers), and one scheduler per
+objective (namespaces energy_loss and energy_loss_shared_bus, both listening to
+/object_arrivals). Then it plays the part of the cell's PLC bridge: it publishes the
+ObjectArrivals of the objects on conveyor 1 (config/cells/pick_and_place.yaml) and waits
+for both schedules. It prints the thesis Table 4.1 analog — our schedule against every
+task done time-optimally (Ruckig) at the same picking times, with and without the idle
+energy — and writes to ``--out``: per objective a Gantt chart, each robot's joint
+trajectories (thesis Fig. 4.7), the C*(T) curves used, and an MCAP file of every topic it
+received (open it in Foxglove or PlotJuggler). The nodes' log lines show the progress.
+
+Cost models persist in the cost_model cache ($ROS_HOME/energy_planner/): a second run
+skips their optimizations.
 """
 from __future__ import annotations
 
@@ -12,26 +22,40 @@ import shutil
 import signal
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
+from types import SimpleNamespace
 
 import rclpy
-from energy_planner_msgs.srv import PlanTrajectory
+from energy_planner_msgs.msg import CostModel as CostModelMsg
+from energy_planner_msgs.msg import ObjectArrival, Schedule, ScheduledTask
+from energy_planner_msgs.srv import GetCostModel
+from trajectory_msgs.msg import JointTrajectory
 
 from energy_planner import plots
-from energy_planner.nodes import conversions
-from energy_planner.problem_file import load_problem_file
-from energy_planner.resources import config_dir
+from energy_planner.cell import load_cell
+from energy_planner.nodes import conversions, qos
+from energy_planner.nodes.recording import McapRecorder
+from energy_planner.nodes.scheduler import _seconds, _stamp
+from energy_planner.trajectory.objective import Objective
 
-SERVICE_TIMEOUT_S = 60.0
+CELL = 'pick_and_place'
+OBJECTIVES = ('energy_loss', 'energy_loss_shared_bus')
+WORKERS = ('worker1', 'worker2')
+# The objects pass the conveyor's reference point this long after they are announced.
+LEAD_S = 10.0
+SCHEDULE_TIMEOUT_S = 3600.0
 
 
-def start_node(executable: str, env: dict) -> subprocess.Popen:
-    """An installed node executable as a child process (``python -m`` from a checkout)."""
+def start_node(executable: str, env: dict, *arguments: str) -> subprocess.Popen:
+    """An installed node executable as a child process (``python -m`` from a checkout),
+    with ROS arguments."""
     path = shutil.which(executable)
     module = f'energy_planner.nodes.{executable}'
     command = [path] if path else [sys.executable, '-m', module]
-    return subprocess.Popen(command, env=env)
+    return subprocess.Popen(command + (['--ros-args', *arguments] if arguments else []),
+                            env=env)
 
 
 def stop_node(process: subprocess.Popen) -> None:
@@ -44,6 +68,24 @@ def stop_node(process: subprocess.Popen) -> None:
             process.wait()
 
 
+def _list(values) -> str:
+    return '[' + ', '.join(f"'{v}'" for v in values) + ']'
+
+
+def start_cell(env: dict) -> list[subprocess.Popen]:
+    actions = [f'/{w}/plan_trajectory' for w in WORKERS]
+    processes = [start_node('trajectory_service', env, '-r', f'__ns:=/{w}') for w in WORKERS]
+    processes.append(start_node('cost_model', env, '-p', f'workers:={_list(actions)}'))
+    for objective in OBJECTIVES:
+        processes.append(start_node(
+            'scheduler', env, '-r', f'__ns:=/{objective}',
+            '-r', 'object_arrivals:=/object_arrivals',
+            '-p', f'cell:={CELL}', '-p', f'objective:={objective}',
+            '-p', 'cost_model_action:=/build_cost_model',
+            '-p', f'workers:={_list(actions)}'))
+    return processes
+
+
 def run(args) -> int:
     out = Path(getattr(args, 'out', 'out'))
     out.mkdir(parents=True, exist_ok=True)
@@ -51,54 +93,159 @@ def run(args) -> int:
     env.setdefault('ROS_DOMAIN_ID', str(random.randint(1, 101)))
     env.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
     os.environ.update({k: env[k] for k in ('ROS_DOMAIN_ID', 'ROS_AUTOMATIC_DISCOVERY_RANGE')})
-    problems = load_problem_file(config_dir() / 'problems' / 'ur10_demo.yaml')
+    cell = load_cell(CELL)
 
-    print('== starting trajectory_service', flush=True)
-    service = start_node('trajectory_service', env)
+    print(f'== cell {cell.cell_id}: {len(cell.robots)} robots, objectives '
+          f'{", ".join(OBJECTIVES)}; starting the nodes', flush=True)
+    processes = start_cell(env)
     rclpy.init()
-    node = rclpy.create_node('energy_planner_demo')
-    failures = 0
+    node = rclpy.create_node('plc_bridge')
+    recorder = McapRecorder(out / 'cell.mcap')
+    lock = threading.Lock()
+    schedules = {}
+
+    def record(topic):
+        def callback(msg):
+            with lock:
+                recorder.write(topic, msg, node.get_clock().now().nanoseconds)
+                if isinstance(msg, Schedule):
+                    schedules[topic.split('/')[1]] = msg
+        return callback
+
+    for objective in OBJECTIVES:
+        node.create_subscription(Schedule, f'/{objective}/schedule',
+                                 record(f'/{objective}/schedule'), qos.LATEST)
+        for r in cell.robots:
+            topic = f'/{objective}/{r.name}/joint_trajectory'
+            node.create_subscription(JointTrajectory, topic, record(topic), qos.LATEST)
+    node.create_subscription(CostModelMsg, '/cost_models', record('/cost_models'),
+                             qos.COST_MODELS)
+    arrivals = node.create_publisher(ObjectArrival, '/object_arrivals', qos.ARRIVALS)
     try:
-        client = node.create_client(PlanTrajectory, 'plan_trajectory')
-        if not client.wait_for_service(timeout_sec=SERVICE_TIMEOUT_S):
-            print('trajectory_service did not come up', file=sys.stderr)
+        if not _wait(node, lambda: arrivals.get_subscription_count() >= len(OBJECTIVES), 60):
+            print('the schedulers did not come up', file=sys.stderr)
             return 1
-        header = (f'{"motion":28s} {"objective":24s} {"T [s]":>6s} {"cost":>10s} '
-                  f'{"Ruckig@T":>10s} {"saving":>7s} {"Ruckig T*":>9s} {"solve":>8s} '
-                  f'{"limits":>6s}')
-        print(header)
-        print('-' * len(header))
-        for problem_id, spec in problems.problems.items():
-            problem = spec.problem()
-            request = PlanTrajectory.Request(problem=conversions.problem_to_msg(problem))
-            started = time.monotonic()
-            future = client.call_async(request)
-            rclpy.spin_until_future_complete(node, future, timeout_sec=SERVICE_TIMEOUT_S)
-            response = future.result()
-            if response is None or not response.success:
-                failures += 1
-                reason = response.message if response is not None else 'no response'
-                print(f'{problem_id:28s} FAILED: {reason}', flush=True)
-                continue
-            plan = response.plan
-            report = plan.constraints
-            worst = max(report.max_torque_ratio, report.max_velocity_ratio,
-                        report.max_acceleration_ratio, report.max_position_ratio)
-            equal = plan.baseline.equal_duration_cost
-            print(f'{problem_id:28s} {problem.objective.value:24s} {plan.duration_s:6.3f} '
-                  f'{plan.cost:10.2f} {equal:10.2f} {1 - plan.cost / equal:7.1%} '
-                  f'{plan.baseline.time_optimal_duration_s:9.3f} '
-                  f'{(time.monotonic() - started) * 1e3:6.0f}ms {worst:6.3f}', flush=True)
-            samples, tau = conversions.samples_from_joint_trajectory(plan.trajectory)
-            plots.plot_trajectory(problem.robot, samples, tau, out / f'{problem_id}.png',
-                                  waypoint_times=list(plan.waypoint_times_s),
-                                  title=f'{problem_id}: {problem.objective.value}, '
-                                        f'cost {plan.cost:.2f}')
-        print(f'\nplots in {out}/; cost = exact objective (effort [N²m²s] or energy [J]); '
-              f'Ruckig@T = time-optimal baseline stretched to the same duration; '
-              f'limits = largest |value|/limit')
+        reference = node.get_clock().now().nanoseconds * 1e-9 + LEAD_S
+        objects = cell.demo_objects(reference)
+        for a in objects:
+            msg = ObjectArrival(object_id=a.object_id, sequence=a.sequence,
+                                reference_time=_stamp(a.reference_time))
+            msg.header.stamp = node.get_clock().now().to_msg()
+            msg.position.x, msg.position.y = a.position
+            arrivals.publish(msg)
+            recorder.write('/object_arrivals', msg, node.get_clock().now().nanoseconds)
+        print(f'== published {len(objects)} ObjectArrivals; waiting for the schedules '
+              f'(the first run optimizes the cost models: minutes)', flush=True)
+        started = time.monotonic()
+        if not _wait(node, lambda: len(schedules) == len(OBJECTIVES), SCHEDULE_TIMEOUT_S):
+            print('no schedule in time', file=sys.stderr)
+            return 1
+        _spin_for(node, 1.0)       # the last timelines
+        print(f'== both schedules in {time.monotonic() - started:.0f} s\n', flush=True)
+        models = cost_models(node, cell)
+        with lock:
+            failed = report(cell, schedules, models, out)
     finally:
+        recorder.close()
         node.destroy_node()
         rclpy.try_shutdown()
-        stop_node(service)
-    return 1 if failures else 0
+        for process in reversed(processes):
+            stop_node(process)
+    return 1 if failed else 0
+
+
+def cost_models(node, cell) -> dict:
+    """{objective: [(label, CostModel)]}: the models of every robot's tasks, from the
+    cost_model node's cache (GetCostModel by the task's definition)."""
+    client = node.create_client(GetCostModel, '/get_cost_model')
+    models = {}
+    if not client.wait_for_service(timeout_sec=10.0):
+        return models
+    for objective in OBJECTIVES:
+        for i, r in enumerate(cell.robots):
+            for from_home in (True, False):
+                problem = cell.task_problem(i, Objective(objective), from_home=from_home)
+                future = client.call_async(GetCostModel.Request(
+                    problem=conversions.problem_to_msg(problem)))
+                rclpy.spin_until_future_complete(node, future, timeout_sec=10.0)
+                response = future.result()
+                if response is not None and response.success:
+                    label = f'{r.name} from {"home" if from_home else "place"}'
+                    models.setdefault(objective, []).append(
+                        (label, conversions.cost_model_from_msg(response.model)))
+    return models
+
+
+def _wait(node, condition, timeout_s) -> bool:
+    deadline = time.monotonic() + timeout_s
+    while not condition():
+        if time.monotonic() > deadline:
+            return False
+        rclpy.spin_once(node, timeout_sec=0.1)
+    return True
+
+
+def _spin_for(node, seconds):
+    deadline = time.monotonic() + seconds
+    while time.monotonic() < deadline:
+        rclpy.spin_once(node, timeout_sec=0.05)
+
+
+def report(cell, schedules, models, out: Path) -> bool:
+    """Prints the tables, writes the plots; True if an object went unscheduled."""
+    failed = False
+    print('Table 4.1 analog [J]: ours = optimized trajectories at the scheduled times; '
+          'time-optimal = Ruckig through the same waypoints, picking at the same times')
+    header = (f'{"objective":24s} {"ours":>9s} {"+ idle":>9s} {"time-optimal":>12s} '
+              f'{"+ idle":>9s} {"saving":>7s} {"saving w/ idle":>14s}')
+    print(header)
+    print('-' * len(header))
+    for objective in OBJECTIVES:
+        s = schedules[objective]
+        ours, ours_idle = s.realized_energy, s.realized_energy + s.idle_energy
+        base = s.baseline_energy - s.baseline_idle_energy
+        print(f'{objective:24s} {ours:9.2f} {ours_idle:9.2f} {base:12.2f} '
+              f'{s.baseline_energy:9.2f} {1 - ours / base:7.1%} '
+              f'{1 - ours_idle / s.baseline_energy:14.1%}')
+    for objective in OBJECTIVES:
+        s = schedules[objective]
+        print(f'\n{objective}: tasks')
+        print(f'  {"object":10s} {"robot":8s} {"start [s]":>9s} {"pick [s]":>9s} '
+              f'{"T [s]":>6s} {"C*(T)":>8s} {"energy":>8s}')
+        origin = min((_seconds(t.start) for t in s.tasks
+                      if t.status != ScheduledTask.UNSCHEDULABLE), default=0.0)
+        for t in s.tasks:
+            if t.status == ScheduledTask.UNSCHEDULABLE:
+                failed = True
+                print(f'  {t.object_id:10s} UNSCHEDULABLE: {t.reason}')
+                continue
+            print(f'  {t.object_id:10s} {t.robot_id:8s} {_seconds(t.start) - origin:9.2f} '
+                  f'{_seconds(t.pick_time) - origin:9.2f} {t.execution_time_s:6.2f} '
+                  f'{t.predicted_energy:8.2f} {t.realized_energy:8.2f}')
+        _plots(cell, objective, s, origin, models, out)
+    print(f'\ntimes from the first start; plots and cell.mcap in {out}/')
+    return failed
+
+
+def _plots(cell, objective, s, origin, models, out):
+    names = [r.name for r in cell.robots]
+    tasks = [SimpleNamespace(robot=names.index(t.robot_id), object_id=t.object_id,
+                             start_s=_seconds(t.start) - origin,
+                             finish_s=_seconds(t.finish) - origin,
+                             pick_time_s=_seconds(t.pick_time) - origin)
+             for t in s.tasks if t.status != ScheduledTask.UNSCHEDULABLE]
+    plots.plot_gantt(tasks, out / f'{objective}_gantt.png', robot_names=names,
+                     title=f'{cell.cell_id}: {objective}')
+    timelines, bounds = {}, {}
+    for name, trajectory in zip(s.robot_ids, s.timelines):
+        samples, _ = conversions.samples_from_joint_trajectory(trajectory)
+        begin = _seconds(trajectory.header.stamp) - origin
+        timelines[name] = SimpleNamespace(t=samples.t + begin, q=samples.q, qd=samples.qd)
+        bounds[name] = [(t.start_s, t.finish_s) for t in tasks if names[t.robot] == name]
+    plots.plot_timelines(timelines, out / f'{objective}_timelines.png',
+                         joint_names=list(cell.robots[0].robot.joint_names),
+                         task_bounds=bounds, title=f'{cell.cell_id}: {objective}')
+    curves = models.get(objective, [])
+    if curves:
+        plots.plot_cost_curves(curves, out / f'{objective}_cost_models.png', unit='J',
+                               title=f'C*(T) of the tasks ({objective})')

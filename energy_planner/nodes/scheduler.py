@@ -255,6 +255,7 @@ def schedule_to_msg(result: CellSchedule, cell, now_s: float) -> ScheduleMsg:
             object_id=task.object_id, sequence=task.arrival.sequence,
             robot_id=cell.robots[task.robot].name, status=status,
             start=_stamp(task.start_s), finish=_stamp(task.finish_s),
+            pick_time=_stamp(task.pick_time_s),
             execution_time_s=task.duration_s, predicted_energy=task.predicted_energy,
             realized_energy=task.realized_energy))
     for dropped in result.unscheduled:
@@ -277,6 +278,7 @@ def schedule_to_msg(result: CellSchedule, cell, now_s: float) -> ScheduleMsg:
     msg.realized_energy = result.realized_energy
     msg.idle_energy = result.idle_energy
     msg.baseline_energy = result.baseline_energy
+    msg.baseline_idle_energy = result.baseline_idle_energy
     msg.missing_sequences = list(result.missing_sequences)
     msg.duplicate_sequences = list(result.duplicate_sequences)
     return msg

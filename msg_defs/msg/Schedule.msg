@@ -8,5 +8,6 @@ float64 predicted_energy
 float64 realized_energy            # optimized trajectories
 float64 idle_energy                # holding still against gravity between tasks
 float64 baseline_energy            # every task time-optimal (Ruckig), idle counted
+float64 baseline_idle_energy       # the part of baseline_energy spent holding still
 uint64[] missing_sequences         # gaps detected in ObjectArrival.sequence
 uint64[] duplicate_sequences

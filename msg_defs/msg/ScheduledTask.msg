@@ -12,6 +12,7 @@ string reason                      # why UNSCHEDULABLE
 
 builtin_interfaces/Time start
 builtin_interfaces/Time finish
+builtin_interfaces/Time pick_time  # when the gripper reaches the object
 float64 execution_time_s
 float64 predicted_energy           # from the cost model C*(T)
 float64 realized_energy            # of the optimized trajectory at the chosen time
