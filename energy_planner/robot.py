@@ -12,6 +12,7 @@ the motor and gear that drive it (the energy-loss model of thesis 3.1)::
     limits: {position_min, position_max, velocity, acceleration, jerk, torque}
     motors: {gear_ratio, torque_constant, back_emf_constant, resistance, inductance,
              rotor_inertia}
+    collision: {capsules, exclude_pairs}   # optional (trajectory.collision)
 
 A :class:`Robot` is immutable. ``with_payload`` and ``with_base_pose`` return new robots;
 the Pinocchio ``model`` of a robot must not be mutated (scratch space comes from
@@ -30,6 +31,7 @@ import numpy as np
 import pinocchio as pin
 
 from energy_planner.errors import ConfigError, InvalidRequestError
+from energy_planner.geometry import CollisionModel, collision_model_from_config
 from energy_planner.resources import load_yaml_mapping
 
 LIMIT_KEYS = ('position_min', 'position_max', 'velocity', 'acceleration', 'jerk', 'torque')
@@ -134,6 +136,8 @@ class Robot:
         payload: Carried by the tool frame (already included in ``model``), or None.
         base_pose: Pose of the base frame in the world (cell) frame.
         source_hash: Digest of the URDF text and the YAML parameters.
+        collision: Capsules on the links, checked pairs and the cell's obstacles
+            (``geometry.CollisionModel``), or None: no clearance constraints.
     """
 
     robot_id: str
@@ -147,6 +151,7 @@ class Robot:
     base_pose: pin.SE3 = dataclasses.field(default_factory=pin.SE3.Identity)
     world_gravity: np.ndarray = dataclasses.field(
         default_factory=lambda: np.array(STANDARD_GRAVITY))
+    collision: CollisionModel | None = None
 
     @property
     def dof(self) -> int:
@@ -161,8 +166,9 @@ class Robot:
         """Digest of everything that determines the robot's dynamics and limits."""
         payload = self.payload.as_tuple() if self.payload is not None else ()
         base = tuple(np.round(self.base_pose.homogeneous.ravel(), 12))
+        geometry = [self.collision.digest] if self.collision is not None else []
         text = json.dumps([self.source_hash, payload, base,
-                           list(np.round(self.world_gravity, 12))])
+                           list(np.round(self.world_gravity, 12))] + geometry)
         return hashlib.sha256(text.encode()).hexdigest()[:16]
 
     def with_payload(self, payload: Payload | None) -> 'Robot':
@@ -187,6 +193,10 @@ class Robot:
         model = self.model.copy()
         model.gravity = pin.Motion(base_pose.rotation.T @ self.world_gravity, np.zeros(3))
         return dataclasses.replace(self, model=model, base_pose=base_pose.copy())
+
+    def with_collision(self, collision: CollisionModel | None) -> 'Robot':
+        """The same robot with collision model ``collision`` (None: without one)."""
+        return dataclasses.replace(self, collision=collision)
 
     def _without_payload(self) -> 'Robot':
         model = self.model.copy()
@@ -329,8 +339,12 @@ def load_robot(yaml_path: str | Path) -> Robot:
     """
     yaml_path = Path(yaml_path)
     config = load_yaml_mapping(yaml_path, ('robot_id', 'urdf', 'tool_frame', 'limits', 'motors'))
-    return robot_from_parameters(
+    robot = robot_from_parameters(
         yaml_path.parent / str(config['urdf']), config['limits'], config['motors'],
         robot_id=str(config['robot_id']), tool_frame=str(config['tool_frame']),
         joints=config.get('joints'), gravity=config.get('gravity', STANDARD_GRAVITY),
         source=str(yaml_path))
+    if 'collision' not in config:
+        return robot
+    return robot.with_collision(collision_model_from_config(config['collision'], robot.model,
+                                                            str(yaml_path)))

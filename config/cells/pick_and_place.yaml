@@ -53,3 +53,16 @@ arrivals:
   spacing: 0.45                     # [m] between consecutive objects
   first_position: -0.20             # belt coordinate s of the first object [m]
   count: 6
+
+# Static obstacles (energy_planner/geometry.py), world frame: every robot's plans keep
+# the collision margin from those it does not ignore. Boxes: full edge lengths; a
+# cylinder's axis is vertical unless turned by rpy. Belt tops at 0.10 m: the objects,
+# grasped at 0.30 m, are 0.20 m tall. Each robot's base with its swept shoulder is an
+# obstacle for the other.
+obstacles:
+  - {name: conveyor_in, box: [6.0, 0.40, 0.10], position: [1.30, 0.0, 0.05]}
+  - {name: conveyor_out, box: [6.0, 0.40, 0.10], position: [1.30, 1.40, 0.05]}
+  - {name: robot1_base, cylinder: {radius: 0.30, length: 0.25}, position: [0.0, 0.70, 0.125],
+     ignored_by: [robot1]}
+  - {name: robot2_base, cylinder: {radius: 0.30, length: 0.25}, position: [1.60, 0.70, 0.125],
+     ignored_by: [robot2]}

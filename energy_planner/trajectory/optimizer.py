@@ -4,6 +4,7 @@
     subject to  q_min ≤ D₀Z z_s ≤ q_max                                (convex hull, 3.2.9)
                 |D₁Z z_s| ≤ q̇_max T_s,   |D₂Z z_s| ≤ q̈_max T_s²
                 |τ_s(s_j)| ≤ τ_max at torque sample points s_j
+                d_p(q_s(s_c)) ≥ m for every checked pair p at collision samples s_c
                 Σ T_s = t_b − t_a for given passing times; bounds on a free duration
 
 The velocity and acceleration hull conditions are the convex-hull bounds on the control
@@ -16,9 +17,14 @@ x → y_s = (z_s, T_s) (``problem.DecisionLayout``) → q, q̇, q̈ at the evalu
 (constant basis matrices, ``spline``) → τ and ∂τ/∂(q, q̇, q̈) (``dynamics``) → Ẽ
 (``energy``). One evaluation serves the objective and all constraints at the same x.
 
+The clearance rows (``collision``) sample each sector uniformly in normalized time, so
+densely that no pair can touch between samples at the velocity limits; their Jacobians
+∂d/∂q (witness points and frame Jacobians) enter through q = A₀ z_s like the torque rows'.
+
 After the solve the trajectory is checked independently on a dense uniform grid
-(``evaluate``); torque limits, imposed only at sample points, are re-imposed at the
-worst violations and the problem re-solved, warm-started, until they hold.
+(``evaluate``, and the clearance on a grid four times finer than the collision samples);
+torque limits and clearances, imposed only at sample points, are re-imposed at the worst
+violations and the problem re-solved, warm-started, until they hold.
 """
 from __future__ import annotations
 
@@ -31,6 +37,7 @@ import nlopt
 import numpy as np
 
 from energy_planner.trajectory import energy, evaluate
+from energy_planner.trajectory.collision import Clearance, CollisionGeometry
 from energy_planner.trajectory.dynamics import gravity_jacobian, inverse_dynamics_derivatives
 from energy_planner.trajectory.objective import Objective
 from energy_planner.trajectory.problem import (MAX_SECTOR_DURATION_S, MIN_SECTOR_DURATION_S,
@@ -61,6 +68,17 @@ GROWTH_MARGIN = 0.03
 FEASIBILITY_TOLERANCE = 1e-6
 FTOL_REL = 1e-8
 XTOL_REL = 1e-8
+# Clearance rows c = (m − d) / COLLISION_ROW_SCALE_M ≤ 0: of order one, like the ratios.
+COLLISION_ROW_SCALE_M = 0.1
+# Clearance rows within this distance of the margin join the working set at the start of a
+# solve, and after a run.
+COLLISION_WORKING_BAND_M = 0.05
+COLLISION_GROWTH_BAND_M = 0.005
+# The dense check accepts clearances down to margin − this [m]; its grid is this many
+# times finer than the collision samples' bound (and never coarser than the referee's).
+CLEARANCE_TOLERANCE_M = 1e-4
+CLEARANCE_CHECK_FACTOR = 4
+REFINEMENT_CLEARANCE_POINTS = 6
 
 
 @dataclass(frozen=True)
@@ -134,7 +152,13 @@ class TrajectoryOptimizer:
     once; ``_pin_data`` and the one-entry evaluation cache are the workspace.
     """
 
-    def __init__(self, problem: TrajectoryProblem, torque_extra=None):
+    def __init__(self, problem: TrajectoryProblem, torque_extra=None, collision_points=None):
+        """``torque_extra``: per sector the torque sample points besides the quadrature
+        nodes (default the sector ends); ``collision_points``: per sector (n, extra), the
+        clearance rows' samples: n uniform in normalized time (default from the sampling
+        bound of ``collision`` at the initial guess's durations), where pair p has a row
+        at every stride_p-th one (``CollisionGeometry.strides``), and the normalized times
+        ``extra`` (from refinement) where every pair has one."""
         self.problem = problem
         self.layout = problem.layout
         self.robot = problem.robot
@@ -146,10 +170,33 @@ class TrajectoryOptimizer:
                             for s in range(n_sectors)]
         self.torque_extra = [np.asarray(t, dtype=float) for t in torque_extra]
         self.points = [_SectorPoints(problem, self.quadrature, t) for t in self.torque_extra]
+        self.collision = CollisionGeometry(self.robot, problem.obstacles) \
+            if problem.checks_collisions else None
+        if self.collision is None:
+            collision_points = [(0, np.zeros(0)) for _ in range(n_sectors)]
+        elif collision_points is None:
+            durations = self.layout.durations(self.layout.initial_guess())
+            collision_points = [(self.collision.samples_per_sector(
+                T, problem.options.collision_margin_m), np.zeros(0)) for T in durations]
+        self.collision_points = [(int(n), np.asarray(extra, dtype=float))
+                                 for n, extra in collision_points]
+        self._collision_basis, self._collision_index = [], []
+        for n, extra in self.collision_points:
+            self._collision_basis.append(problem.spline.evaluation_matrix(
+                np.concatenate([np.linspace(0.0, 1.0, n), extra]), 0))
+            if self.collision is None:
+                self._collision_index.append((np.zeros(0, int), np.zeros(0, int)))
+                continue
+            uniform = np.arange(n)[:, None]
+            strides = self.collision.strides[None, :]
+            mask = np.vstack([(uniform % strides == 0) | (uniform == n - 1),
+                              np.ones((len(extra), self.collision.n_pairs), bool)])
+            self._collision_index.append(np.nonzero(mask))      # (sample, pair) per row
         self._pin_data = self.robot.model.createData()
         self._cache_x = None
         self._cache = None
         self._check_fixed_durations()
+        self._check_waypoint_clearance()
         self._build_hull_rows()
         self.a_eq, self.b_eq, self.a_in, self.b_in = self.layout.duration_constraints()
         self._select_variable_hull_rows()
@@ -158,6 +205,28 @@ class TrajectoryOptimizer:
         # stay out; SLSQP's cost grows with the number of rows.
         self._working_torque = [np.zeros(0, int) for _ in range(n_sectors)]
         self._working_hull = [np.zeros(0, int) for _ in range(n_sectors)]
+        self._working_collision = [np.zeros(0, int) for _ in range(n_sectors)]
+
+    def _n_collision_rows(self, s: int) -> int:
+        return len(self._collision_index[s][0])
+
+    def _collision_rows(self, s: int, z: np.ndarray, rows: np.ndarray):
+        """Every clearance row of sector s, (m − d)/COLLISION_ROW_SCALE_M ordered by
+        (sample, pair), and ∂/∂y_s of rows ``rows``:
+
+            ∂c/∂z[k, j] = −(∂d/∂q_j) A₀[sample, k] / scale,   ∂c/∂T = 0
+
+        (a position at a fixed normalized time does not depend on T)."""
+        basis = self._collision_basis[s]
+        q = basis @ z
+        d = self.collision.distance_values(q)
+        samples, pairs = self._collision_index[s]
+        value = (self.problem.options.collision_margin_m - d[samples, pairs]) / \
+            COLLISION_ROW_SCALE_M
+        sample, pair = samples[rows], pairs[rows]
+        grad = self.collision.jacobian(q, sample, pair)
+        d_z = -np.einsum('rj,rk->rkj', grad, basis[sample]) / COLLISION_ROW_SCALE_M
+        return value, np.hstack([d_z.reshape(len(rows), z.size), np.zeros((len(rows), 1))])
 
     # --- constraints on control points (convex hull) ----------------------------------
 
@@ -211,6 +280,21 @@ class TrajectoryOptimizer:
                     raise _Infeasible(
                         f'sector {s} (waypoints {s}→{s + 1}) lasts {fixed:.4g} s; the velocity '
                         f'and acceleration limits need at least {shortest:.4g} s')
+
+    def _check_waypoint_clearance(self):
+        """A given waypoint position closer than the margin admits no plan."""
+        if self.collision is None:
+            return
+        margin = self.problem.options.collision_margin_m
+        for w, wp in enumerate(self.problem.waypoints):
+            if wp.position is None:
+                continue
+            d = self.collision.distance_values(wp.position[None])[0]
+            p = int(np.argmin(d))
+            if d[p] < margin - CLEARANCE_TOLERANCE_M:
+                a, b = self.collision.names[p]
+                raise _Infeasible(f'waypoints[{w}].position: {a} and {b} are {d[p]:.4g} m '
+                                  f'apart, closer than the collision margin {margin:g} m')
 
     def _select_variable_hull_rows(self):
         """Keep the hull rows that depend on x. The others are constants (only given
@@ -277,6 +361,12 @@ class TrajectoryOptimizer:
             hull, jac_hull = self._hull_values(z, T, self._hull_rows[s])
             rows.append(hull)
             jacobians.append(jac_hull[self._working_hull[s]] @ jac_y)
+
+            if self.collision is not None:
+                clearance, jac_clearance = self._collision_rows(s, z,
+                                                                self._working_collision[s])
+                rows.append(clearance)
+                jacobians.append(jac_clearance @ jac_y)
 
         if len(self.b_in):
             rows.append(self.a_in @ x - self.b_in)
@@ -360,7 +450,15 @@ class TrajectoryOptimizer:
                 d_tau_dg[idx[point], joint]]) / robot.limits.torque[joint][:, None]
             _, jac_hull = self._hull_values(z, T, self._hull_rows[s])
             hull = np.hstack([jac_hull[:, ends], np.zeros((len(jac_hull), 3))])
-            for block in (torque, -torque, hull):
+            blocks = [torque, -torque, hull]
+            if self.collision is not None:
+                # Obstacles are fixed in the base frame here: a moving base carries them
+                # along (the clearance does not enter the base-placement gradient).
+                _, jac_clearance = self._collision_rows(
+                    s, z, np.arange(self._n_collision_rows(s)))
+                blocks.append(np.hstack([jac_clearance[:, ends],
+                                         np.zeros((len(jac_clearance), 3))]))
+            for block in blocks:
                 full = np.zeros((len(block), n_p))
                 full[:, columns] = block
                 rows.append(full)
@@ -369,7 +467,8 @@ class TrajectoryOptimizer:
 
     def _row_ratios(self, inequality: np.ndarray, x: np.ndarray) -> np.ndarray:
         """Every inequality row as ratio − 1 (≤ 0 within the limit): the velocity and
-        acceleration hull rows are divided by T and T², the others already are ratios."""
+        acceleration hull rows are divided by T and T², the others already are ratios
+        (the clearance rows: scaled distances)."""
         out = inequality.copy()
         start = 0
         for s, points in enumerate(self.points):
@@ -378,15 +477,18 @@ class TrajectoryOptimizer:
             T = self.layout.sector_duration(x, s)
             stop = start + len(power)
             out[start:stop] /= np.where(power > 0, T ** power, 1.0)
-            start = stop
+            start = stop + self._n_collision_rows(s)
         return out
 
     def set_working_set(self, x: np.ndarray, margin: float,
-                        hull_margin: float | None = None) -> bool:
+                        hull_margin: float | None = None,
+                        collision_band_m: float | None = None) -> bool:
         """Put every row whose ratio at x exceeds 1 − margin (1 − hull_margin for the hull
-        rows, default the same) into the working set; rows already in it stay. Returns
-        whether the set grew."""
+        rows, default the same; clearance rows closer than margin + collision_band_m,
+        default margin × COLLISION_ROW_SCALE_M) into the working set; rows already in it
+        stay. Returns whether the set grew."""
         hull_margin = margin if hull_margin is None else hull_margin
+        band = margin * COLLISION_ROW_SCALE_M if collision_band_m is None else collision_band_m
         self._cache_x = None
         ratios = self._row_ratios(self.evaluate(x).inequality, x)
         grew = False
@@ -406,6 +508,13 @@ class TrajectoryOptimizer:
                 len(new_hull) > len(self._working_hull[s])
             self._working_torque[s], self._working_hull[s] = new_torque, new_hull
             start += n_torque + n_hull
+            n_collision = self._n_collision_rows(s)
+            clearance = np.flatnonzero(ratios[start:start + n_collision] >
+                                       -band / COLLISION_ROW_SCALE_M)
+            new_collision = np.union1d(self._working_collision[s], clearance)
+            grew |= len(new_collision) > len(self._working_collision[s])
+            self._working_collision[s] = new_collision
+            start += n_collision
         self._cache_x = None
         return grew
 
@@ -418,7 +527,9 @@ class TrajectoryOptimizer:
             torque[self._working_torque[s]] = True
             hull = np.zeros(len(self._hull_rows[s]), bool)
             hull[self._working_hull[s]] = True
-            masks += [torque, hull]
+            clearance = np.zeros(self._n_collision_rows(s), bool)
+            clearance[self._working_collision[s]] = True
+            masks += [torque, hull, clearance]
         masks.append(np.ones(len(self.b_in), bool))
         return np.concatenate(masks)
 
@@ -476,14 +587,18 @@ class TrajectoryOptimizer:
         whenever a solve ends with a row outside the set violated, those near their limit
         join and the solve resumes from there.
 
-        Returns the best point seen that satisfies every row (None if none) and the
-        stopping reason.
+        Returns the best point seen that satisfies every row, x0 included (None if none),
+        and the stopping reason.
         """
         lower, upper = self.layout.bounds()
         x = np.clip(x0, lower, upper)
-        self.set_working_set(x, WORKING_MARGIN, WORKING_MARGIN_HULL)
+        self.set_working_set(x, WORKING_MARGIN, WORKING_MARGIN_HULL, COLLISION_WORKING_BAND_M)
         reason = 'not started'
         best_x, best_cost = None, np.inf
+        if self.max_violation(x) <= FEASIBILITY_TOLERANCE:
+            # A feasible start (e.g. a time-scaled neighbouring solution) is a result in
+            # itself: a solve that runs out of time in infeasible iterates returns it.
+            best_x, best_cost = x, self.evaluate(x).cost
         while True:
             candidate, reason = self._solve_working_set(x, deadline, feedback, cancel,
                                                         counter if counter is not None else [0])
@@ -493,7 +608,8 @@ class TrajectoryOptimizer:
                     best_x, best_cost = candidate, ev.cost
                 x = candidate
             if candidate is None or reason in ('canceled', 'time budget reached') or \
-                    not self.set_working_set(x, GROWTH_MARGIN):
+                    not self.set_working_set(x, GROWTH_MARGIN,
+                                             collision_band_m=COLLISION_GROWTH_BAND_M):
                 return best_x, reason
 
     def _solve_working_set(self, x0, deadline, feedback, cancel, counter):
@@ -601,23 +717,26 @@ def plan(problem: TrajectoryProblem, *, initial=None,
 
     Returns:
         A result whose status is SUCCESS only when the independent check on a dense grid
-        finds every limit held (ratios ≤ 1 + LIMIT_TOLERANCE).
+        finds every limit held (ratios ≤ 1 + LIMIT_TOLERANCE) and, where collisions are
+        checked, every pair at least the margin apart (− CLEARANCE_TOLERANCE_M).
     """
     started = time.monotonic()
     deadline = started + problem.options.time_budget_s
     counter = [0]
 
     def finish(status, message, x, termination, trajectory=None, checked=None):
-        cost, limits, boundary = float('nan'), None, float('nan')
+        cost, limits, boundary, clearance = float('nan'), None, float('nan'), None
         if checked is not None:
-            trajectory, cost, limits, boundary = checked
+            trajectory, cost, limits, boundary, clearance = checked
         log.debug('plan: %s after %d evaluations in %.3f s (%s), cost %.6g', status.value,
                   counter[0], time.monotonic() - started, termination, cost)
         return PlanResult(status=status, message=message, trajectory=trajectory, cost=cost,
                           objective=problem.objective,
                           solve_time_s=time.monotonic() - started, iterations=counter[0],
                           termination=termination, limits=limits, boundary_error=boundary,
-                          robot=problem.robot, decision=x)
+                          robot=problem.robot, decision=x, clearance=clearance,
+                          collision_margin_m=problem.options.collision_margin_m
+                          if problem.checks_collisions else None)
 
     try:
         optimizer = TrajectoryOptimizer(problem)
@@ -642,7 +761,7 @@ def plan(problem: TrajectoryProblem, *, initial=None,
             _perturbed_start(problem.layout, initials[0], start)
         last = _solve_with_refinement(optimizer, x_start, deadline, feedback, cancel, counter)
         x, checked, termination = last
-        if checked is not None and checked[2].within(LIMIT_TOLERANCE) and \
+        if checked is not None and _acceptable(problem, checked) and \
                 (best is None or checked[1] < best[1][1]):
             best = last
         if termination == 'canceled':
@@ -671,17 +790,33 @@ def plan(problem: TrajectoryProblem, *, initial=None,
                       f'the best trajectory found violates a limit by the independent check '
                       f'(worst ratio {checked[2].worst():.4f})', x, termination,
                       checked=checked)
+    if not _acceptable(problem, checked):
+        c = checked[4]
+        return finish(Status.INFEASIBLE,
+                      f'the best trajectory found brings {c.pair[0]} and {c.pair[1]} within '
+                      f'{c.distance:.4g} m at t = {c.time:.4g} s (margin '
+                      f'{problem.options.collision_margin_m:g} m) by the independent check',
+                      x, termination, checked=checked)
     if termination == 'canceled':
         return finish(Status.CANCELED, 'canceled; the best feasible point so far is attached',
                       x, termination, checked=checked)
     return finish(Status.SUCCESS, termination, x, termination, checked=checked)
 
 
+def _acceptable(problem: TrajectoryProblem, checked) -> bool:
+    """Every limit held and (where checked) every clearance at least the margin."""
+    clearance = checked[4]
+    return checked[2].within(LIMIT_TOLERANCE) and (
+        clearance is None or
+        clearance.distance >= problem.options.collision_margin_m - CLEARANCE_TOLERANCE_M)
+
+
 def _solve_with_refinement(optimizer: TrajectoryOptimizer, x0, deadline, feedback, cancel,
                            counter):
     """Solve from x0; while the dense check finds a torque violation between the torque
-    sample points, add the worst times as sample points and re-solve from there.
-    Returns (x, check(x) or None, termination)."""
+    sample points (or a clearance below the margin between the collision samples), add
+    the worst times as sample points and re-solve from there.
+    Returns (x, check(x) + (clearance,) or None, termination)."""
     problem = optimizer.problem
     x_best, checked_best, termination = None, None, 'not started'
     for _ in range(REFINEMENT_ROUNDS + 1):
@@ -689,12 +824,20 @@ def _solve_with_refinement(optimizer: TrajectoryOptimizer, x0, deadline, feedbac
                                          feedback=feedback, cancel=cancel, counter=counter)
         if x is None:
             break
-        x_best, checked_best = x, check(problem, optimizer.layout, x)
-        if checked_best[2].torque <= 1.0 + LIMIT_TOLERANCE or termination == 'canceled' or \
+        checked = check(problem, optimizer.layout, x)
+        clearance = check_clearance(problem, checked[0], optimizer.collision)
+        x_best, checked_best = x, checked + (clearance,)
+        torque_held = checked[2].torque <= 1.0 + LIMIT_TOLERANCE
+        clear = _acceptable(problem, checked_best) or not checked[2].within(LIMIT_TOLERANCE)
+        if (torque_held and clear) or termination == 'canceled' or \
                 time.monotonic() >= deadline:
             break
-        optimizer = TrajectoryOptimizer(problem,
-                                        _refined_torque_points(optimizer, checked_best[0]))
+        optimizer = TrajectoryOptimizer(
+            problem,
+            optimizer.torque_extra if torque_held else
+            _refined_torque_points(optimizer, checked[0]),
+            optimizer.collision_points if clear else
+            _refined_collision_points(optimizer, checked[0]))
     return x_best, checked_best, termination
 
 
@@ -732,6 +875,40 @@ def check(problem: TrajectoryProblem, layout, x: np.ndarray):
             if given is not None:
                 errors.append(float(np.abs(value - given).max()))
     return trajectory, cost, limits, max(errors)
+
+
+def check_clearance(problem: TrajectoryProblem, trajectory: PlannedTrajectory,
+                    geometry: CollisionGeometry | None = None) -> Clearance | None:
+    """The independent clearance check of a trajectory: the minimum distance of every
+    checked pair on a uniform grid CLEARANCE_CHECK_FACTOR times finer than the sampling
+    bound of ``collision`` (v_max Δt ≤ 2m / factor) and at least as fine as the referee's;
+    None where collisions are not checked."""
+    if not problem.checks_collisions:
+        return None
+    geometry = geometry or CollisionGeometry(problem.robot, problem.obstacles)
+    n = max(evaluate.REFEREE_SAMPLES, CLEARANCE_CHECK_FACTOR * geometry.samples_per_sector(
+        trajectory.duration, problem.options.collision_margin_m))
+    t = evaluate.uniform_grid(trajectory.duration, n)
+    return geometry.clearance(trajectory.sample(t).q, t)
+
+
+def _refined_collision_points(optimizer: TrajectoryOptimizer, trajectory: PlannedTrajectory):
+    """The collision samples plus, per sector, the normalized times of the worst clearance
+    violations on a grid CLEARANCE_CHECK_FACTOR times finer; the uniform samples as many
+    as the sampling bound needs at the sector's present duration (if more)."""
+    margin = optimizer.problem.options.collision_margin_m
+    geometry = optimizer.collision
+    refined = []
+    for s, (n, extra) in enumerate(optimizer.collision_points):
+        T = trajectory.durations[s]
+        n = max(n, geometry.samples_per_sector(T, margin))
+        grid = np.linspace(0.0, 1.0, CLEARANCE_CHECK_FACTOR * n)
+        samples = trajectory.sample(trajectory.waypoint_times[s] + grid * T)
+        closest = geometry.distance_values(samples.q).min(axis=1)
+        worst = np.argsort(closest)[:REFINEMENT_CLEARANCE_POINTS]
+        worst = grid[worst[closest[worst] < margin - CLEARANCE_TOLERANCE_M]]
+        refined.append((n, np.unique(np.concatenate([extra, worst]))))
+    return refined
 
 
 def _refined_torque_points(optimizer: TrajectoryOptimizer, trajectory: PlannedTrajectory):

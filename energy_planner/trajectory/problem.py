@@ -27,6 +27,7 @@ import numpy as np
 import pinocchio as pin
 
 from energy_planner.errors import InvalidRequestError
+from energy_planner.geometry import Obstacle
 from energy_planner.robot import Robot
 from energy_planner.trajectory import ik
 from energy_planner.trajectory.objective import Objective
@@ -39,6 +40,7 @@ DEFAULT_INTERIOR_CONTROL_POINTS = 5
 DEFAULT_HULL_REFINEMENT = 2
 MIN_SECTOR_DURATION_S = 0.01
 MAX_SECTOR_DURATION_S = 1000.0
+DEFAULT_COLLISION_MARGIN_M = 0.02
 
 
 @dataclass(frozen=True)
@@ -114,6 +116,10 @@ class SolverOptions:
         hull_refinement: Knots inserted per knot span, plus one, before the convex-hull
             bounds on position and velocity are taken (``SectorSpline.hull_matrix``); 1 is
             the plain control polygon of thesis eq. 3.2.9.
+        check_collisions: Keep every checked pair of the robot's collision model (and
+            the problem's obstacles) at least ``collision_margin_m`` apart
+            (``trajectory.collision``); without effect for a robot without a model.
+        collision_margin_m: The clearance margin m [m], in (0, 1].
     """
 
     interior_control_points: int = DEFAULT_INTERIOR_CONTROL_POINTS
@@ -122,6 +128,8 @@ class SolverOptions:
     smoothing_w: float = 0.05
     starts: int = 1
     hull_refinement: int = DEFAULT_HULL_REFINEMENT
+    check_collisions: bool = False
+    collision_margin_m: float = DEFAULT_COLLISION_MARGIN_M
 
     def __post_init__(self):
         if not 1 <= self.interior_control_points <= 64:
@@ -136,6 +144,11 @@ class SolverOptions:
             raise InvalidRequestError('options.starts', 'must be >= 1')
         if not 1 <= self.hull_refinement <= 32:
             raise InvalidRequestError('options.hull_refinement', 'must be in 1..32')
+        if not isinstance(self.check_collisions, bool):
+            raise InvalidRequestError('options.check_collisions', 'must be true or false')
+        if not (isinstance(self.collision_margin_m, (int, float)) and
+                0.0 < self.collision_margin_m <= 1.0):
+            raise InvalidRequestError('options.collision_margin_m', 'must be in (0, 1] m')
 
 
 @dataclass(frozen=True)
@@ -143,7 +156,9 @@ class TrajectoryProblem:
     """A validated energy-optimal point-to-point problem in joint space.
 
     Construction checks every field and raises InvalidRequestError naming the field.
-    ``robot`` already carries the payload (``Robot.with_payload``).
+    ``robot`` already carries the payload (``Robot.with_payload``). ``obstacles`` are
+    static boxes and cylinders in the world frame that this motion avoids in addition to
+    those of the robot's collision model (which it needs).
     """
 
     robot: Robot
@@ -151,6 +166,7 @@ class TrajectoryProblem:
     objective: Objective = Objective.EFFORT
     duration: Duration = Duration.free()
     options: SolverOptions = SolverOptions()
+    obstacles: tuple[Obstacle, ...] = ()
 
     def __post_init__(self):
         object.__setattr__(self, 'waypoints', tuple(_validate_waypoints(self.robot,
@@ -161,6 +177,18 @@ class TrajectoryProblem:
         if self.objective is Objective.TIME and self.duration.value is not None:
             raise InvalidRequestError('objective', 'minimizing time needs a free or bounded '
                                                    'duration')
+        object.__setattr__(self, 'obstacles', tuple(self.obstacles))
+        for i, obstacle in enumerate(self.obstacles):
+            if not isinstance(obstacle, Obstacle):
+                raise InvalidRequestError(f'obstacles[{i}]', 'must be a geometry.Obstacle')
+        if self.obstacles and self.robot.collision is None:
+            raise InvalidRequestError('obstacles', f'robot {self.robot.robot_id!r} has no '
+                                                   f'collision model to check them against')
+
+    @property
+    def checks_collisions(self) -> bool:
+        """Whether plans keep the collision margin (a model and the option on)."""
+        return self.options.check_collisions and self.robot.collision is not None
 
     @property
     def n_sectors(self) -> int:

@@ -11,6 +11,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from energy_planner.robot import Robot
+from energy_planner.trajectory.collision import Clearance
 from energy_planner.trajectory.evaluate import LimitRatios, SampledTrajectory
 from energy_planner.trajectory.objective import Objective
 from energy_planner.trajectory.spline import SectorSpline
@@ -83,6 +84,9 @@ class PlanResult:
         robot: The robot (with payload) the plan is for.
         decision: The decision vector of ``trajectory`` (``problem.DecisionLayout``), to
             warm-start a neighbouring problem.
+        clearance: The smallest distance of a checked pair by the independent clearance
+            check (``optimizer.check_clearance``), where collisions are checked, else None.
+        collision_margin_m: The margin the plan keeps, or None (collisions not checked).
     """
 
     status: Status
@@ -97,6 +101,8 @@ class PlanResult:
     boundary_error: float
     robot: Robot
     decision: np.ndarray | None = None
+    clearance: Clearance | None = None
+    collision_margin_m: float | None = None
 
     @property
     def success(self) -> bool:

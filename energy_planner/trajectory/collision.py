@@ -1,0 +1,333 @@
+"""Collision clearance: distances of a robot's capsules to each other and to static
+obstacles, with witness points, and the distances' Jacobians (issue 7).
+
+Geometry (``energy_planner.geometry``): capsules on the links, a segment [a, b] in a link
+frame swept by a sphere of radius r; boxes and cylinders fixed in the world. Distances come from coal through Pinocchio's GeometryModel
+(``pinocchio.computeDistances``): for each checked pair the signed distance d and the
+witness points p₁ on body 1 and p₂ on body 2 with the unit normal n = (p₂ − p₁)/d.
+Measured against the closed-form segment–segment distance (bench/collision.py), coal is
+faster at our sizes, because Pinocchio does forward kinematics and every pair in C++.
+
+Checked pairs: the model's self pairs (non-adjacent links); every capsule on a moving link
+against every obstacle of the robot's model and of the request.
+
+Gradient. Distance between convex bodies is differentiable where the witness vector is
+unique; moving the witness points along the surfaces changes d only to second order, so
+
+    ∂d/∂q = nᵀ (J_p₂ − J_p₁),     J_p = J_v − [p − o]ₓ J_ω,
+
+with J_v, J_ω the linear and angular Jacobian of the point's joint at its origin o in the
+robot base frame (J_p = 0 for an obstacle or a link fixed to the base).
+
+Sampling bound. A point p of a link moves, relative to the other body of its pair, at
+most at v_pair = Σ_k q̇_max,k ρ_k: the joints k between the two bodies (joints they share
+move both rigidly and leave d unchanged), with ρ_k ≥ |p − o_k| bounded by the lengths of
+the chain from joint k to the link plus the capsule's reach. Hence |ḋ| ≤ v_max = max over
+pairs, and two samples Δt apart with d ≥ m at both keep
+
+    d(t) ≥ m − v_max Δt / 2   in between.
+
+Sampling at v_max Δt ≤ 2m (``samples_per_sector``, the margin m as the slack) means that
+no pair can come into contact between samples, even at the velocity limits; a slower pair
+p is sampled at every stride_p = ⌊v_max / v_p⌋-th of those samples (v_p stride_p Δt ≤ 2m
+still). The dense check of a plan then verifies the full margin on a grid four times as
+fine.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import coal
+import numpy as np
+import pinocchio as pin
+
+from energy_planner.errors import InvalidRequestError
+from energy_planner.geometry import BOX, Capsule
+
+# Tolerance of coal's GJK (box and cylinder pairs) [m]: far below the finite-difference
+# steps and tolerances of the gradients.
+GJK_TOLERANCE_M = 1e-10
+
+
+# --- distances ------------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class Distances:
+    """Signed distances of every checked pair at N configurations, shape (N, P), with the
+    witness points (robot base frame) and normals, shape (N, P, 3)."""
+
+    distance: np.ndarray
+    point1: np.ndarray
+    point2: np.ndarray
+    normal: np.ndarray
+
+
+@dataclass(frozen=True)
+class Clearance:
+    """The smallest distance of a motion and where it is.
+
+    Attributes:
+        distance: Minimum signed distance over the samples and pairs [m] (inf: no pair).
+        sample: Index of the sample where it occurs (-1: no pair).
+        time: Its time [s] (nan if unknown).
+        pair: The two bodies' names.
+        point1, point2: The witness points [m] (world frame where both robots are
+            involved, else the robot base frame).
+        per_pair: Pair name → its minimum distance over the samples.
+    """
+
+    distance: float
+    sample: int
+    time: float
+    pair: tuple[str, str]
+    point1: np.ndarray
+    point2: np.ndarray
+    per_pair: dict = field(default_factory=dict)
+
+
+class CollisionGeometry:
+    """The checked pairs of one robot and a set of obstacles as a Pinocchio
+    GeometryModel, with a scratch GeometryData: distances, Jacobians, the speed bound.
+
+    Obstacles are given in the world frame and placed in the robot's base frame through
+    ``robot.base_pose``.
+    """
+
+    def __init__(self, robot, obstacles=()):
+        model = robot.model
+        collision = robot.collision
+        if collision is None:
+            raise ValueError(f'robot {robot.robot_id!r} has no collision model')
+        self.model = model
+        self.data = model.createData()
+        self.geometry = pin.GeometryModel()
+        self.joints = []
+        for c in collision.capsules:
+            frame = model.frames[model.getFrameId(c.link)]
+            self._add(c.name, frame.parentJoint, frame.placement * _capsule_placement(c),
+                      _capsule_shape(c))
+        n_capsules = len(collision.capsules)
+        to_base = robot.base_pose.inverse()
+        for o in tuple(collision.obstacles) + tuple(obstacles):
+            shape = coal.Box(*o.size) if o.kind == BOX else coal.Cylinder(*o.size)
+            self._add(o.name, 0, to_base * o.pose, shape)
+        self.pairs = list(collision.self_pairs)
+        self.pairs += [(i, n_capsules + k) for k in range(len(self.joints) - n_capsules)
+                       for i in range(n_capsules) if self.joints[i] != 0]
+        for i, j in self.pairs:
+            self.geometry.addCollisionPair(pin.CollisionPair(i, j))
+        self.names = [(self.geometry.geometryObjects[i].name,
+                       self.geometry.geometryObjects[j].name) for i, j in self.pairs]
+        self.geometry_data = pin.GeometryData(self.geometry)
+        for request in self.geometry_data.distanceRequests:
+            request.gjk_tolerance = GJK_TOLERANCE_M
+        # References into geometry_data, updated in place by every computeDistances.
+        self._results = list(self.geometry_data.distanceResults)
+        self._pair_joints = np.array([[self.joints[i], self.joints[j]] for i, j in self.pairs],
+                                     dtype=int).reshape(-1, 2)
+        # support[j, k]: joint k (a velocity column) moves joint j's body.
+        self._support = np.zeros((model.njoints, model.nv), bool)
+        for j in range(1, model.njoints):
+            for k in model.supports[j][1:]:
+                self._support[j, model.idx_vs[k]] = True
+        self.pair_speed = self._speed_bounds(robot, collision.capsules)
+        self.max_point_speed = float(self.pair_speed.max(initial=0.0))
+        # Pair p needs a sample every v_max / v_p of the grid the fastest pair needs.
+        self.strides = np.maximum(np.floor(self.max_point_speed /
+                                           np.maximum(self.pair_speed, 1e-12)), 1).astype(int)
+
+    def _add(self, name, joint, placement, shape):
+        self.geometry.addGeometryObject(pin.GeometryObject(name, joint, placement, shape))
+        self.joints.append(joint)
+
+    @property
+    def n_pairs(self) -> int:
+        return len(self.pairs)
+
+    def distance_values(self, q: np.ndarray) -> np.ndarray:
+        """d of every pair at configurations ``q`` (N, dof), shape (N, P)."""
+        out = np.empty((len(q), self.n_pairs))
+        results = self._results
+        for k in range(len(q)):
+            pin.computeDistances(self.model, self.data, self.geometry, self.geometry_data, q[k])
+            out[k] = [r.min_distance for r in results]
+        return out
+
+    def distances(self, q: np.ndarray) -> Distances:
+        """d, p₁, p₂, n of every pair at configurations ``q``, shape (N, dof)."""
+        n, p = len(q), self.n_pairs
+        out = [np.empty((n, p))] + [np.empty((n, p, 3)) for _ in range(3)]
+        for k in range(n):
+            pin.computeDistances(self.model, self.data, self.geometry, self.geometry_data, q[k])
+            for i, r in enumerate(self._results):
+                out[0][k, i] = r.min_distance
+                out[1][k, i] = r.getNearestPoint1()
+                out[2][k, i] = r.getNearestPoint2()
+                out[3][k, i] = r.normal
+        return Distances(*out)
+
+    def jacobian(self, q: np.ndarray, sample: np.ndarray, pair: np.ndarray) -> np.ndarray:
+        """∂d/∂q of rows (sample[r], pair[r]) at configurations ``q`` (N, dof), shape
+        (R, dof): nᵀ (J_p₂ − J_p₁) with the witness points at q[sample[r]]."""
+        n_rows = len(sample)
+        samples, row_sample = np.unique(sample, return_inverse=True)
+        jac = np.empty((len(samples), 6, self.model.nv))
+        normal, point1, point2 = (np.empty((n_rows, 3)) for _ in range(3))
+        order = np.argsort(row_sample, kind='stable')
+        bounds = np.searchsorted(row_sample[order], np.arange(len(samples) + 1))
+        for u, k in enumerate(samples):
+            pin.computeDistances(self.model, self.data, self.geometry, self.geometry_data, q[k])
+            pin.computeJointJacobians(self.model, self.data, q[k])
+            jac[u] = self.data.J              # world frame: v(p) = v₀ + ω × p
+            for r in order[bounds[u]:bounds[u + 1]]:
+                result = self._results[pair[r]]
+                normal[r] = result.normal
+                point1[r] = result.getNearestPoint1()
+                point2[r] = result.getNearestPoint2()
+        jac = jac[row_sample]
+        out = np.zeros((n_rows, self.model.nv))
+        for points, side, sign in ((point1, 0, -1.0), (point2, 1, 1.0)):
+            # nᵀ (J_v − [p]ₓ J_ω) = nᵀ J_v + (p × n)ᵀ J_ω, on the columns moving the body.
+            grad = np.einsum('ri,rij->rj', normal, jac[:, :3]) + \
+                np.einsum('ri,rij->rj', np.cross(points, normal), jac[:, 3:])
+            out += sign * grad * self._support[self._pair_joints[pair, side]]
+        return out
+
+    def _speed_bounds(self, robot, capsules) -> np.ndarray:
+        """v_pair, shape (P,): the largest relative point speed of each pair at the
+        velocity limits (module docstring), Σ_k q̇_max,k ρ_k over the joints between its
+        two bodies."""
+        model = self.model
+        speed = robot.limits.velocity
+        reach = np.array([np.linalg.norm(model.jointPlacements[j].translation)
+                          for j in range(model.njoints)])
+
+        def chain(joint):
+            out = []
+            while joint > 0:
+                out.append(joint)
+                joint = model.parents[joint]
+            return out
+
+        def lever(capsule_index, k):
+            """ρ_k for the points of capsule i: the chain lengths from joint k to its
+            link, plus the capsule's reach in the link frame."""
+            c = capsules[capsule_index]
+            j = self.joints[capsule_index]
+            frame = model.frames[model.getFrameId(c.link)].placement
+            tip = max(np.linalg.norm(frame.act(c.a)), np.linalg.norm(frame.act(c.b)))
+            below = chain(j)
+            return sum(reach[m] for m in below[:below.index(k)]) + tip + c.radius
+
+        def part(capsule_index, other_chain):
+            j = self.joints[capsule_index]
+            if j == 0:
+                return 0.0
+            return sum(speed[model.idx_vs[k]] * lever(capsule_index, k)
+                       for k in chain(j) if k not in other_chain)
+
+        bounds = []
+        for i, j in self.pairs:
+            ci, cj = chain(self.joints[i]), chain(self.joints[j])
+            bounds.append(part(i, cj) + (part(j, ci) if j < len(capsules) else 0.0))
+        return np.array(bounds)
+
+    def samples_per_sector(self, duration: float, margin: float) -> int:
+        """Uniform samples over ``duration`` s with v_max Δt ≤ 2 ``margin``."""
+        return max(int(math.ceil(duration * self.max_point_speed / (2.0 * margin))) + 1, 2)
+
+    def clearance(self, q: np.ndarray, t: np.ndarray | None = None) -> Clearance:
+        """The minimum distance over samples ``q`` (N, dof) and every pair."""
+        d = self.distances(q)
+        return _clearance(d.distance, d.point1, d.point2, self.names, t)
+
+
+def _clearance(distance, point1, point2, names, t) -> Clearance:
+    if distance.size == 0:
+        return Clearance(math.inf, -1, math.nan, ('', ''), np.zeros(3), np.zeros(3))
+    k, i = np.unravel_index(int(np.argmin(distance)), distance.shape)
+    per_pair = {f'{a}/{b}': float(v) for (a, b), v in zip(names, distance.min(axis=0))}
+    return Clearance(float(distance[k, i]), int(k), math.nan if t is None else float(t[k]),
+                     names[i], point1[k, i].copy(), point2[k, i].copy(), per_pair)
+
+
+def _capsule_placement(c: Capsule) -> pin.SE3:
+    """coal's capsule lies along its local z, centered: rotate z onto b − a."""
+    axis = c.b - c.a
+    length = np.linalg.norm(axis)
+    rotation = np.eye(3) if length == 0.0 else \
+        pin.Quaternion.FromTwoVectors(np.array([0.0, 0.0, 1.0]), axis / length).matrix()
+    return pin.SE3(rotation, (c.a + c.b) / 2.0)
+
+
+def _capsule_shape(c: Capsule):
+    length = float(np.linalg.norm(c.b - c.a))
+    return coal.Sphere(c.radius) if length == 0.0 else coal.Capsule(c.radius, length)
+
+
+def min_distance_between(robot_a, samples_a: np.ndarray, robot_b,
+                         samples_b: np.ndarray) -> Clearance:
+    """Clearance of two robots' concurrent motions: the minimum over the samples k of the
+    distance between every capsule of robot a at samples_a[k] and every capsule of robot
+    b at samples_b[k], in the world frame (each robot's ``base_pose``).
+
+    Args:
+        samples_a, samples_b: Joint positions on a common time grid, shapes (N, dof_a)
+            and (N, dof_b).
+
+    Returns:
+        The minimum, its sample index, the two capsules' names and the witness points
+        (world frame); ``time`` is nan (the caller knows its grid).
+
+    Raises:
+        InvalidRequestError: a robot without a collision model, or samples of the wrong
+            shape (naming the argument).
+    """
+    bodies = []
+    for robot, samples, name in ((robot_a, samples_a, 'samples_a'),
+                                 (robot_b, samples_b, 'samples_b')):
+        if robot.collision is None:
+            raise InvalidRequestError(f'robot_{name[-1]}',
+                                      f'robot {robot.robot_id!r} has no collision model')
+        q = np.asarray(samples, dtype=float)
+        if q.ndim != 2 or q.shape[1] != robot.dof or not np.all(np.isfinite(q)):
+            raise InvalidRequestError(name, f'must be finite, of shape (N, {robot.dof}); got '
+                                            f'{q.shape}')
+        bodies.append((robot, q))
+    if len(bodies[0][1]) != len(bodies[1][1]):
+        raise InvalidRequestError('samples_b', f'has {len(bodies[1][1])} samples, samples_a '
+                                               f'has {len(bodies[0][1])}: use a common grid')
+    placed = []
+    for robot, q in bodies:
+        geometry = pin.GeometryModel()
+        model = robot.model
+        for c in robot.collision.capsules:
+            frame = model.frames[model.getFrameId(c.link)]
+            geometry.addGeometryObject(pin.GeometryObject(
+                c.name, frame.parentJoint, frame.placement * _capsule_placement(c),
+                _capsule_shape(c)))
+        placed.append((robot, q, model, model.createData(), geometry,
+                       pin.GeometryData(geometry)))
+    shapes = [[g.geometry for g in p[4].geometryObjects] for p in placed]
+    names = [(a.name, b.name) for a in placed[0][4].geometryObjects
+             for b in placed[1][4].geometryObjects]
+    n = len(bodies[0][1])
+    distance = np.empty((n, len(names)))
+    point1, point2 = np.empty((n, len(names), 3)), np.empty((n, len(names), 3))
+    request = coal.DistanceRequest()
+    request.gjk_tolerance = GJK_TOLERANCE_M
+    for k in range(n):
+        world = []
+        for robot, q, model, data, geometry, geometry_data in placed:
+            pin.updateGeometryPlacements(model, data, geometry, geometry_data, q[k])
+            world.append([robot.base_pose * m for m in geometry_data.oMg])
+        i = 0
+        for sa, ma in zip(shapes[0], world[0]):
+            for sb, mb in zip(shapes[1], world[1]):
+                result = coal.DistanceResult()
+                coal.distance(sa, ma, sb, mb, request, result)
+                distance[k, i] = result.min_distance
+                point1[k, i], point2[k, i] = result.getNearestPoint1(), result.getNearestPoint2()
+                i += 1
+    return _clearance(distance, point1, point2, names, None)

@@ -1,0 +1,222 @@
+"""Collision clearance (issue 7): distances against the closed-form segment distance,
+distance Jacobians and the optimizer's clearance rows against central differences, plans
+that keep the margin, the two-robot check, and errors naming the field.
+
+Tolerances. Capsule–capsule and capsule–box distances are exact to round-off, so their
+Jacobians are compared with central differences (h = 1e-6 rad, truncation O(h²) ≈ 1e-12,
+round-off ≈ 1e-16/1e-6) at 1e-6 m/rad absolute; coal's GJK on a cylinder's curved
+surface converges to about 1e-5 m in the witness points, so cylinder pairs get 2e-4.
+Configurations where a pair's segments intersect (capsules more than a radius deep into
+each other) have no unique normal and are skipped.
+"""
+import dataclasses
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from energy_planner.cell import load_cell
+from energy_planner.errors import ConfigError, InvalidRequestError
+from energy_planner.geometry import collision_model_from_config, obstacles_from_config
+from energy_planner.trajectory.collision import CollisionGeometry, min_distance_between
+from energy_planner.trajectory.objective import Objective
+from energy_planner.trajectory.optimizer import (CLEARANCE_TOLERANCE_M, TrajectoryOptimizer,
+                                                 check_clearance, plan)
+from energy_planner.trajectory.problem import (Duration, SolverOptions, TrajectoryProblem,
+                                               Waypoint)
+
+A = np.array([0.0, -1.8, 1.6, -1.4, -1.57, 0.0])
+B = np.array([1.4, -1.1, 0.9, -1.3, -1.57, 0.8])
+STEP = 1e-6
+OBSTACLES = obstacles_from_config(
+    [{'name': 'table', 'box': [1.0, 0.6, 0.1], 'position': [0.9, 0.5, 0.0],
+      'rpy': [0.0, 0.0, 0.3]},
+     {'name': 'post', 'cylinder': {'radius': 0.1, 'length': 1.0}, 'position': [-0.5, 0.4, 0.5]}],
+    'obstacles')
+
+
+def segment_distance(p1, q1, p2, q2):
+    """Closed-form distance of segments [p1, q1] and [p2, q2] (Ericson, Real-Time
+    Collision Detection 5.1.9), the independent cross-check of coal's capsule pairs."""
+    d1, d2, r = q1 - p1, q2 - p2, p1 - p2
+    a, e, f = d1 @ d1, d2 @ d2, d2 @ r
+    c, b = d1 @ r, d1 @ d2
+    denominator = a * e - b * b
+    s = np.clip((b * f - c * e) / denominator, 0.0, 1.0) if denominator > 1e-12 else 0.0
+    t = (b * s + f) / e
+    if t < 0.0 or t > 1.0:
+        t = np.clip(t, 0.0, 1.0)
+        s = np.clip((b * t - c) / a, 0.0, 1.0)
+    return float(np.linalg.norm(p1 + s * d1 - (p2 + t * d2)))
+
+
+def moved(robot):
+    return robot.with_base_pose(pin.SE3(pin.rpy.rpyToMatrix(0.0, 0.0, 0.2),
+                                        np.array([0.1, -0.2, 0.0])))
+
+
+def test_capsule_distances_match_the_closed_form(ur10):
+    geometry = CollisionGeometry(ur10)
+    model, data = ur10.model, ur10.model.createData()
+    capsules = ur10.collision.capsules
+    rng = np.random.default_rng(0)
+    q = rng.uniform(-3.0, 3.0, (50, 6))
+    distances = geometry.distance_values(q)
+    for k in range(len(q)):
+        pin.framesForwardKinematics(model, data, q[k])
+        ends = [(data.oMf[model.getFrameId(c.link)].act(c.a),
+                 data.oMf[model.getFrameId(c.link)].act(c.b)) for c in capsules]
+        for p, (i, j) in enumerate(geometry.pairs):
+            closed = segment_distance(*ends[i], *ends[j]) - capsules[i].radius - \
+                capsules[j].radius
+            assert distances[k, p] == pytest.approx(closed, abs=1e-9)
+
+
+def test_distance_jacobian_matches_central_differences(ur10):
+    geometry = CollisionGeometry(moved(ur10), OBSTACLES)
+    radii = [c.radius for c in ur10.collision.capsules] + [np.inf, np.inf]
+    rng = np.random.default_rng(1)
+    q = rng.uniform(-3.0, 3.0, (30, 6))
+    pairs = np.arange(geometry.n_pairs)
+    checked = 0
+    for k in range(len(q)):
+        analytic = geometry.jacobian(q, np.full(len(pairs), k), pairs)
+        numeric = np.zeros_like(analytic)
+        for j in range(6):
+            e = np.zeros(6)
+            e[j] = STEP
+            numeric[:, j] = (geometry.distance_values((q[k] + e)[None])[0] -
+                             geometry.distance_values((q[k] - e)[None])[0]) / (2 * STEP)
+        d = geometry.distance_values(q[k][None])[0]
+        for p, (a, b) in enumerate(geometry.pairs):
+            if d[p] < -min(radii[a], radii[b]):
+                continue
+            cylinder = geometry.names[p][1] == 'post'
+            np.testing.assert_allclose(analytic[p], numeric[p], atol=2e-4 if cylinder else 1e-6)
+            checked += 1
+    assert checked > 0.9 * len(q) * len(pairs)
+
+
+def clearance_problem(robot, margin=0.1, duration=1.5):
+    options = SolverOptions(interior_control_points=3, quadrature_points=10,
+                            check_collisions=True, collision_margin_m=margin)
+    return TrajectoryProblem(robot, (Waypoint(A), Waypoint(B)), Objective.EFFORT,
+                             Duration.given(duration), options, obstacles=OBSTACLES[:1])
+
+
+def test_clearance_rows_jacobian_matches_central_differences(ur10):
+    problem = clearance_problem(ur10)
+    optimizer = TrajectoryOptimizer(problem)
+    rng = np.random.default_rng(2)
+    x = optimizer.layout.initial_guess() + 0.05 * rng.standard_normal(optimizer.layout.size)
+    optimizer.set_working_set(x, margin=np.inf)
+    ev = optimizer.evaluate(x)
+    numeric = np.zeros_like(ev.inequality_jacobian)
+    for i in range(x.size):
+        e = np.zeros_like(x)
+        e[i] = STEP
+        numeric[:, i] = (optimizer.evaluate(x + e).inequality -
+                         optimizer.evaluate(x - e).inequality) / (2 * STEP)
+    scale = np.maximum(np.abs(numeric).max(axis=1, keepdims=True), 1.0)
+    np.testing.assert_allclose(ev.inequality_jacobian / scale, numeric / scale, atol=1e-5)
+
+
+def test_samples_are_dense_enough_for_the_velocity_limits(ur10):
+    geometry = CollisionGeometry(ur10)
+    n = geometry.samples_per_sector(2.0, 0.02)
+    assert geometry.max_point_speed * 2.0 / (n - 1) <= 2 * 0.02
+    # A point on the last link, at the joint velocity limits, is no faster than the bound.
+    model, data = ur10.model, ur10.model.createData()
+    rng = np.random.default_rng(3)
+    for q in rng.uniform(-3.0, 3.0, (200, 6)):
+        pin.computeJointJacobians(model, data, q)
+        pin.framesForwardKinematics(model, data, q)
+        jac = pin.getFrameJacobian(model, data, model.getFrameId('tool0'),
+                                   pin.LOCAL_WORLD_ALIGNED)[:3]
+        assert np.linalg.norm(jac, axis=0) @ ur10.limits.velocity <= geometry.max_point_speed
+
+
+def test_a_plan_keeps_the_margin_and_is_cheap_without_it(ur10):
+    problem = clearance_problem(ur10, margin=0.1)
+    free = plan(dataclasses.replace(problem, options=dataclasses.replace(
+        problem.options, check_collisions=False), obstacles=()))
+    assert free.success and free.clearance is None
+    unconstrained = check_clearance(problem, free.trajectory)
+    result = plan(problem)
+    assert result.success, result.message
+    assert result.collision_margin_m == 0.1
+    assert result.clearance.distance >= 0.1 - CLEARANCE_TOLERANCE_M
+    assert unconstrained.distance < 0.1          # the margin made a difference
+    assert result.cost >= free.cost * (1 - 1e-3)
+
+
+def test_a_waypoint_closer_than_the_margin_is_infeasible(ur10):
+    result = plan(clearance_problem(ur10, margin=0.15))
+    assert result.status.value == 'infeasible'
+    assert 'waypoints[0].position' in result.message and 'margin 0.15 m' in result.message
+
+
+def test_two_robots_distance_in_the_world_frame(ur10):
+    cell = load_cell('pick_and_place')
+    r1, r2 = cell.robots[0].robot, cell.robots[1].robot
+    q1 = np.tile(cell.robots[0].home, (3, 1))
+    q2 = np.tile(cell.robots[1].home, (3, 1))
+    q2[1, 0] += np.pi           # robot 2 turns its arm toward robot 1
+    far = min_distance_between(r1, q1[:1], r2, q2[:1])
+    near = min_distance_between(r1, q1, r2, q2)
+    assert near.sample == 1 and near.distance < far.distance
+    swapped = min_distance_between(r2, q2, r1, q1)
+    assert swapped.distance == pytest.approx(near.distance, abs=1e-9)
+    np.testing.assert_allclose(np.linalg.norm(near.point1 - near.point2), abs(near.distance),
+                               atol=1e-9)
+    with pytest.raises(InvalidRequestError, match='samples_b'):
+        min_distance_between(r1, q1, r2, q2[:2])
+    with pytest.raises(InvalidRequestError, match='robot_b'):
+        min_distance_between(r1, q1, r2.with_collision(None), q2)
+
+
+def test_the_cell_gives_each_robot_the_obstacles_it_does_not_ignore():
+    cell = load_cell('pick_and_place')
+    names = [[o.name for o in r.robot.collision.obstacles] for r in cell.robots]
+    assert names == [['conveyor_in', 'conveyor_out', 'robot2_base'],
+                     ['conveyor_in', 'conveyor_out', 'robot1_base']]
+    for r in cell.robots:        # the rest poses keep the margin
+        geometry = CollisionGeometry(r.robot)
+        for q in (r.home, r.place_configuration):
+            assert geometry.distance_values(q[None]).min() > 0.02
+
+
+@pytest.mark.parametrize('section, key', [
+    ({'capsules': []}, 'collision.capsules'),
+    ({'capsules': [{'name': 'x', 'link': 'nowhere', 'a': [0, 0, 0], 'b': [0, 0, 1],
+                    'radius': 0.1}]}, 'collision.capsules[0].link'),
+    ({'capsules': [{'name': 'x', 'link': 'base_link', 'a': [0, 0], 'b': [0, 0, 1],
+                    'radius': 0.1}]}, 'collision.capsules[0].a'),
+    ({'capsules': [{'name': 'x', 'link': 'base_link', 'a': [0, 0, 0], 'b': [0, 0, 1],
+                    'radius': 0}]}, 'collision.capsules[0].radius'),
+    ({'capsules': [{'name': 'x', 'link': 'base_link', 'a': [0, 0, 0], 'b': [0, 0, 1],
+                    'radius': 0.1}], 'exclude_pairs': [['x', 'y']]},
+     'collision.exclude_pairs[0]'),
+])
+def test_a_bad_collision_section_names_the_key(ur10, section, key):
+    with pytest.raises(ConfigError, match=key.replace('[', r'\[').replace(']', r'\]')):
+        collision_model_from_config(section, ur10.model, 'ur10.yaml')
+
+
+@pytest.mark.parametrize('entry, key', [
+    ({'name': 'a', 'position': [0, 0, 0]}, r'obstacles\[0\]'),
+    ({'name': 'a', 'position': [0, 0, 0], 'box': [1, 1, -1]}, r'obstacles\[0\].box'),
+    ({'name': 'a', 'position': [0, 0], 'box': [1, 1, 1]}, r'obstacles\[0\].position'),
+    ({'name': 'a', 'position': [0, 0, 0], 'cylinder': {'radius': 1}}, r'obstacles\[0\].cylinder'),
+])
+def test_a_bad_obstacle_names_the_key(entry, key):
+    with pytest.raises(ConfigError, match=key):
+        obstacles_from_config([entry], 'obstacles')
+
+
+def test_bad_options_and_obstacles_without_a_model_are_refused(ur10):
+    with pytest.raises(InvalidRequestError, match='options.collision_margin_m'):
+        SolverOptions(collision_margin_m=0.0)
+    with pytest.raises(InvalidRequestError, match='obstacles'):
+        TrajectoryProblem(ur10.with_collision(None), (Waypoint(A), Waypoint(B)),
+                          obstacles=OBSTACLES)
