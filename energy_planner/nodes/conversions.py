@@ -119,14 +119,23 @@ def plan_request_from_msg(msg: ProblemMsg, robots: Mapping[str, Robot],
         options, sample_period = _options_from_msg(msg.options, defaults)
         problem = TrajectoryProblem(robot, tuple(waypoints), OBJECTIVES[msg.objective],
                                     duration_from_msg(msg), options)
-        if problem.duration.value is not None and \
-                problem.duration.value / sample_period > MAX_OUTPUT_SAMPLES:
-            raise InvalidRequestError('options.sample_period_s',
-                                      f'gives more than {MAX_OUTPUT_SAMPLES} output samples')
+        if problem.duration.value is not None:
+            check_output_samples(problem.duration.value, sample_period, '')
         initial = _warm_start_from_msg(msg.options, problem)
         return PlanRequest(problem, sample_period, not msg.options.skip_baseline,
                            msg.options.compute_duration_slope and
                            problem.duration.value is not None, initial)
+
+
+def check_output_samples(duration_s: float, sample_period_s: float,
+                         prefix: str = 'problem') -> None:
+    """Raises InvalidRequestError naming ``options.sample_period_s`` if a trajectory of
+    ``duration_s`` would have more than MAX_OUTPUT_SAMPLES output samples (for a free
+    duration only the plan knows; its caller checks then)."""
+    if duration_s / sample_period_s > MAX_OUTPUT_SAMPLES:
+        raise InvalidRequestError(f'{prefix}.options.sample_period_s'.lstrip('.'),
+                                  f'gives more than {MAX_OUTPUT_SAMPLES} output samples for '
+                                  f'a duration of {duration_s:.6g} s')
 
 
 def _warm_start_from_msg(options, problem: TrajectoryProblem):
@@ -185,20 +194,21 @@ def waypoint_from_msg(msg: WaypointMsg, robot: Robot, field: str):
     time = float(msg.time_s) if msg.time_given else None
     if msg.space == WaypointMsg.JOINT_SPACE:
         positions = np.asarray(msg.positions, dtype=float)
+        if not msg.position_free and positions.size == 0:
+            raise InvalidRequestError(f'{field}.positions', 'is empty (a joint-space '
+                                      'waypoint needs its positions unless position_free)')
+        if positions.size:
+            # Checked here, under the message's name: they also seed the IK of a
+            # neighbouring task-space waypoint, before the core would check them.
+            positions = robot.check_configuration(positions, f'{field}.positions')
         if msg.position_free:
             position, guess = None, (positions if positions.size else None)
         else:
-            if positions.size == 0:
-                raise InvalidRequestError(f'{field}.positions', 'is empty (a joint-space '
-                                          'waypoint needs its positions unless position_free)')
             position, guess = positions, None
         velocity = None if msg.velocity_free else \
             _joint_values(msg.velocities, robot, f'{field}.velocities')
         acceleration = None if msg.acceleration_free else \
             _joint_values(msg.accelerations, robot, f'{field}.accelerations')
-        if guess is not None and guess.shape != (robot.dof,):
-            raise InvalidRequestError(f'{field}.positions', f'has {guess.size} values, the '
-                                                            f'robot has {robot.dof} joints')
         return Waypoint(position, velocity, acceleration, time, guess)
     if msg.space == WaypointMsg.TASK_SPACE:
         if msg.position_free:

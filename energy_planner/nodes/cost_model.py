@@ -30,7 +30,6 @@ from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.action import ActionClient, ActionServer, CancelResponse, GoalResponse
 from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.node import Node
-from rclpy.task import Future
 
 from energy_planner.errors import EnergyPlannerError, InvalidRequestError
 from energy_planner.nodes import conversions, qos, runtime
@@ -41,10 +40,17 @@ from energy_planner.scheduling.cost_model import DEFAULT_VALUE_WEIGHT
 from energy_planner.scheduling.task import cache_key
 from energy_planner.trajectory.objective import Objective
 
+# A sample period longer than any trajectory: only its two ends are sampled.
+ONE_SAMPLE_PERIOD_S = 1e9
 
 
 class Canceled(Exception):
     pass
+
+
+# A worker that failed to answer is tried after the others for this long: a killed
+# process stays discovered for a while, and each try would wait ``solve_timeout_s``.
+FAILED_WORKER_LAST_S = 60.0
 
 
 class WorkerPool:
@@ -58,6 +64,7 @@ class WorkerPool:
         self.timeout_s = timeout_s
         self._context = node.context
         self._busy = [0] * len(self.clients)
+        self._failed_at = [-np.inf] * len(self.clients)
         self._lock = threading.Lock()
 
     def destroy(self):
@@ -65,8 +72,10 @@ class WorkerPool:
             client.destroy()
 
     def _order(self):
+        now = time.monotonic()
         with self._lock:
-            return sorted(range(len(self.clients)), key=lambda i: self._busy[i])
+            return sorted(range(len(self.clients)), key=lambda i: (
+                now - self._failed_at[i] < FAILED_WORKER_LAST_S, self._busy[i]))
 
     def solve(self, problem_msg, what: str, cancel) -> object:
         """The PlanTrajectory result of ``problem_msg`` from the first worker that
@@ -82,6 +91,8 @@ class WorkerPool:
                 result = self._solve_on(i, problem_msg, stop)
             except _WorkerUnavailable as error:
                 failures.append(f'{self.names[i]}: {error}')
+                with self._lock:
+                    self._failed_at[i] = time.monotonic()
                 continue
             finally:
                 with self._lock:
@@ -141,6 +152,9 @@ class RosSolver:
         msg.objective, msg.duration_mode, msg.duration_s = objective, duration_mode, duration_s
         msg.options.skip_baseline = True
         msg.options.compute_duration_slope = duration_mode == ProblemMsg.DURATION_GIVEN
+        # A build uses the cost, slope and spline of a solve, not its samples: two of them
+        # (also for a long T4, which would exceed the output-sample limit at the default).
+        msg.options.sample_period_s = ONE_SAMPLE_PERIOD_S
         if warm is not None and warm.warm_start is not None:
             k, coordinates, durations = warm.warm_start
             msg.options.warm_start_interior_control_points = k
@@ -190,16 +204,23 @@ class CostModelNode(Node):
         self.declare_parameter('solve_timeout_s', 300.0, ParameterDescriptor(
             description='How long one solve may take on a worker before the next is tried'))
 
+        self.long_time_factor = self.get_parameter('long_time_factor').value
+        self.value_weight = self.get_parameter('value_weight').value
+        solve_timeout_s = self.get_parameter('solve_timeout_s').value
+        runtime.check_parameter('long_time_factor', self.long_time_factor,
+                                1 < self.long_time_factor < np.inf, 'must be finite and > 1')
+        runtime.check_parameter('value_weight', self.value_weight,
+                                0 <= self.value_weight <= 1, 'must be in [0, 1]')
+        runtime.check_parameter('solve_timeout_s', solve_timeout_s,
+                                0 < solve_timeout_s < np.inf, 'must be finite and > 0')
         self.robots = runtime.load_robots(self.get_parameter('robots').value)
         cache_path = self.get_parameter('cache_path').value or str(default_cache_path())
         self.cache = CostModelCache(cache_path)
-        self.long_time_factor = self.get_parameter('long_time_factor').value
-        self.value_weight = self.get_parameter('value_weight').value
         self.defaults = conversions.RequestDefaults()
 
         group = ReentrantCallbackGroup()
-        self.pool = WorkerPool(self, self.get_parameter('workers').value,
-                               self.get_parameter('solve_timeout_s').value, group)
+        self.pool = WorkerPool(self, self.get_parameter('workers').value, solve_timeout_s,
+                               group)
         self.publisher = self.create_publisher(CostModelMsg, 'cost_models', qos.COST_MODELS)
         self.create_service(GetCostModel, 'get_cost_model', self._on_get, callback_group=group)
         self._action = ActionServer(
@@ -263,20 +284,10 @@ class CostModelNode(Node):
     # --- action --------------------------------------------------------------------------
 
     async def _on_build(self, goal_handle):
-        """Runs the build on a thread of its own and waits for it without holding an
-        executor thread: a build blocks on its workers' replies, which this node's
-        executor has to process, so builds on executor threads would starve it as soon as
-        there are as many concurrent builds as threads."""
-        done = Future()
-
-        def run():
-            try:
-                done.set_result(self._build(goal_handle))
-            except BaseException as error:   # _build answers every failure itself
-                done.set_exception(error)
-        threading.Thread(target=run, name=f'build {goal_handle.request.task_id}',
-                         daemon=True).start()
-        return await done
+        """Runs the build on a thread of its own: a build blocks on its workers' replies,
+        which this node's executor has to process (``runtime.in_thread``)."""
+        return await runtime.in_thread(self, self._build, goal_handle,
+                                       name=f'build {goal_handle.request.task_id}')
 
     def _build(self, goal_handle):
         goal = goal_handle.request

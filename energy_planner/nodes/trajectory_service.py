@@ -2,16 +2,20 @@
 
 Serves ``plan_trajectory`` both as a service (PlanTrajectory.srv, quick answers) and as an
 action (PlanTrajectory.action: feedback per iteration, cancelable). Requests run side by
-side on a multi-threaded executor; beyond ``max_pending_requests`` they are refused with
-BUSY instead of piling up. A callback never raises: every failure becomes a response
+side on a pool of solver threads (one per CPU), the others waiting; beyond
+``max_pending_requests`` (planned or waiting) they are refused with BUSY at once instead
+of piling up. A callback never raises: every failure becomes a response
 with success = false, an error code and a message naming the field.
 """
 from __future__ import annotations
 
 import math
+import os
 import threading
 import time
+from concurrent.futures import ThreadPoolExecutor
 
+import numpy as np
 from energy_planner_msgs.action import PlanTrajectory as PlanTrajectoryAction
 from energy_planner_msgs.msg import ErrorCode, TrajectoryPlan
 from energy_planner_msgs.srv import PlanTrajectory
@@ -19,6 +23,7 @@ from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.action import ActionServer, CancelResponse, GoalResponse
 from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from energy_planner.errors import EnergyPlannerError
 from energy_planner.nodes import conversions, runtime
@@ -27,6 +32,13 @@ from energy_planner.trajectory.optimizer import plan
 from energy_planner.trajectory.problem import SolverOptions
 
 FEEDBACK_PERIOD_S = 0.1
+# Requests the middleware holds until the executor takes them. rclpy's default (10)
+# silently drops the oldest of a larger burst; taking a request is quick (it is refused
+# with BUSY or handed to a solver thread), so this only has to hold one burst.
+REQUEST_QUEUE = QoSProfile(reliability=ReliabilityPolicy.RELIABLE,
+                           durability=DurabilityPolicy.VOLATILE,
+                           history=HistoryPolicy.KEEP_LAST, depth=1000)
+SOLVER_THREADS = len(os.sched_getaffinity(0))
 
 
 class TrajectoryServiceNode(Node):
@@ -55,34 +67,45 @@ class TrajectoryServiceNode(Node):
             description='Requests planned or waiting at once; more are refused with BUSY'))
 
         self.robots = runtime.load_robots(self.get_parameter('robots').value)
-        options = SolverOptions(
-            interior_control_points=self.get_parameter('interior_control_points').value,
-            quadrature_points=self.get_parameter('quadrature_points').value,
-            time_budget_s=self.get_parameter('time_budget_s').value,
-            starts=self.get_parameter('starts').value)
+        with runtime.parameters():
+            options = SolverOptions(
+                interior_control_points=self.get_parameter('interior_control_points').value,
+                quadrature_points=self.get_parameter('quadrature_points').value,
+                time_budget_s=self.get_parameter('time_budget_s').value,
+                starts=self.get_parameter('starts').value)
         self.defaults = conversions.RequestDefaults(
             options=options, sample_period_s=self.get_parameter('sample_period_s').value)
         self.max_pending = self.get_parameter('max_pending_requests').value
+        runtime.check_parameter('sample_period_s', self.defaults.sample_period_s,
+                                0 < self.defaults.sample_period_s < math.inf,
+                                'must be finite and > 0')
+        runtime.check_parameter('max_pending_requests', self.max_pending,
+                                self.max_pending >= 1, 'must be >= 1')
         self._pending = 0
         self._lock = threading.Lock()
+        self._solvers = ThreadPoolExecutor(SOLVER_THREADS, thread_name_prefix='plan')
 
         group = ReentrantCallbackGroup()
         self.create_service(PlanTrajectory, 'plan_trajectory', self._on_service,
-                            callback_group=group)
+                            qos_profile=REQUEST_QUEUE, callback_group=group)
         self._action = ActionServer(
             self, PlanTrajectoryAction, 'plan_trajectory', execute_callback=self._on_goal,
             goal_callback=lambda goal: GoalResponse.ACCEPT,
-            cancel_callback=lambda goal: CancelResponse.ACCEPT, callback_group=group)
+            cancel_callback=lambda goal: CancelResponse.ACCEPT, callback_group=group,
+            goal_service_qos_profile=REQUEST_QUEUE, result_service_qos_profile=REQUEST_QUEUE,
+            cancel_service_qos_profile=REQUEST_QUEUE)
         self.get_logger().info(f'serving plan_trajectory for robots {sorted(self.robots)}')
 
     def destroy_node(self):
         self._action.destroy()
+        self._solvers.shutdown(wait=False, cancel_futures=True)
         return super().destroy_node()
 
     # --- requests ------------------------------------------------------------------------
 
-    def solve(self, problem_msg, feedback=None, cancel=None):
-        """(success, error code, message, TrajectoryPlan) of one request; never raises."""
+    async def _answer(self, problem_msg, feedback=None, cancel=None):
+        """``solve`` on a solver thread, or BUSY when ``max_pending_requests`` are planned
+        or waiting already; never raises."""
         with self._lock:
             if self._pending >= self.max_pending:
                 return (False, ErrorCode.BUSY,
@@ -90,9 +113,33 @@ class TrajectoryServiceNode(Node):
                         TrajectoryPlan())
             self._pending += 1
         try:
+            return await runtime.in_thread(self, self.solve, problem_msg, feedback, cancel,
+                                           start=self._solvers.submit)
+        except Exception as error:  # e.g. the solver threads shut down with the node
+            self.get_logger().error(f'plan_trajectory failed: {error!r}')
+            return False, ErrorCode.INTERNAL, f'internal error: {error!r}', TrajectoryPlan()
+        finally:
+            with self._lock:
+                self._pending -= 1
+
+    def solve(self, problem_msg, feedback=None, cancel=None):
+        """(success, error code, message, TrajectoryPlan) of one request; never raises."""
+        try:
+            if cancel is not None and cancel():     # canceled while it waited
+                return False, ErrorCode.CANCELED, 'canceled', TrajectoryPlan()
             request = conversions.plan_request_from_msg(problem_msg, self.robots, self.defaults)
-            result = plan(request.problem, initial=request.initial, feedback=feedback,
-                          cancel=cancel)
+            try:
+                result = plan(request.problem, initial=request.initial, feedback=feedback,
+                              cancel=cancel)
+            except np.linalg.LinAlgError as error:
+                if request.initial is None:
+                    raise
+                # The preconditioner's Cholesky factorization fails at a warm start far
+                # from any solution: plan as without one.
+                self.get_logger().warning(f'warm start unusable ({error}); planning without')
+                result = plan(request.problem, feedback=feedback, cancel=cancel)
+            if result.trajectory is not None:    # a free duration's samples
+                conversions.check_output_samples(result.duration, request.sample_period_s)
             report = comparison.compare(request.problem, result) \
                 if request.with_baseline and result.trajectory is not None else None
             slope = math.nan
@@ -108,9 +155,6 @@ class TrajectoryServiceNode(Node):
         except Exception as error:  # a bug must not take the node down
             self.get_logger().error(f'plan_trajectory failed: {error!r}')
             return False, ErrorCode.INTERNAL, f'internal error: {error!r}', TrajectoryPlan()
-        finally:
-            with self._lock:
-                self._pending -= 1
 
     def _log(self, kind, success, code, message, plan_msg):
         if success:
@@ -120,14 +164,14 @@ class TrajectoryServiceNode(Node):
         else:
             self.get_logger().warning(f'{kind}: error {code}: {message}')
 
-    def _on_service(self, request, response):
-        success, code, message, plan_msg = self.solve(request.problem)
+    async def _on_service(self, request, response):
+        success, code, message, plan_msg = await self._answer(request.problem)
         self._log('service', success, code, message, plan_msg)
         response.success, response.message, response.plan = success, message, plan_msg
         response.error_code = ErrorCode(value=code)
         return response
 
-    def _on_goal(self, goal_handle):
+    async def _on_goal(self, goal_handle):
         last = [0.0]
 
         def feedback(progress):
@@ -139,7 +183,7 @@ class TrajectoryServiceNode(Node):
                     max_violation=float(progress.max_violation),
                     elapsed_s=float(progress.elapsed_s)))
 
-        success, code, message, plan_msg = self.solve(
+        success, code, message, plan_msg = await self._answer(
             goal_handle.request.problem, feedback=feedback,
             cancel=lambda: goal_handle.is_cancel_requested)
         self._log('action', success, code, message, plan_msg)
