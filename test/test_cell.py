@@ -19,7 +19,9 @@ import yaml
 
 from energy_planner.cell import ObjectArrival, load_cell
 from energy_planner.errors import ConfigError
-from energy_planner.scheduling.cell_schedule import CellScheduler, Motion, PlanningFailed
+from energy_planner.scheduling.cell_journal import CellJournal
+from energy_planner.scheduling.cell_schedule import (DEFAULT_PICK_FRACTION, CellScheduler, Motion,
+                                                     PlanningFailed)
 from energy_planner.scheduling.cost_model import CostModel, CostSample, ModelForm
 from energy_planner.trajectory import evaluate
 from energy_planner.trajectory.baseline import time_optimal
@@ -267,3 +269,83 @@ def test_the_baseline_picks_at_the_same_moments(cell):
         assert duration == pytest.approx(fastest.duration)
         assert start + fastest.waypoint_times[cell.pick_waypoint] == pytest.approx(task.pick_time_s)
         assert energy > 0
+
+
+def test_a_robot_without_a_cost_model_leaves_its_objects_to_the_other(cell):
+    class Robot1Fails(Models):
+        def model(self, problem, task_id):
+            if '/robot1/' in task_id:
+                raise PlanningFailed('cost model: timeout')
+            return super().model(problem, task_id)
+
+    s = CellScheduler(cell, Objective.ENERGY_LOSS, Robot1Fails(), StretchedRuckig())
+    for a in _arrivals(cell):
+        s.add(a)
+    plan = s.replan(now=-10.0)
+    assert plan.tasks and all(cell.robots[t.robot].name == 'robot2' for t in plan.tasks)
+    for dropped in plan.unscheduled:
+        assert 'robot1: no cost model: cost model: timeout' in dropped.reason
+    assert len(plan.tasks) + len(plan.unscheduled) == 3
+
+
+def test_a_restarted_scheduler_resumes_from_its_journal(cell, tmp_path):
+    path = tmp_path / 'journal.jsonl'
+    first = scheduler(cell, journal=CellJournal(path, cell.cell_id, 'energy_loss'))
+    a1, a2, a3 = _arrivals(cell)
+    first.add(a1)
+    first.add(a2)
+    plan = first.replan(now=-10.0)
+    started = plan.tasks[0]
+    first.add(a3)
+    before = first.replan(now=started.start_s + 0.1)     # commits the first task
+    # A kill in the middle of a write leaves a partial last line.
+    with path.open('ab') as f:
+        f.write(b'{"arrival": {"object_id": "half')
+    again = scheduler(cell, journal=CellJournal(path, cell.cell_id, 'energy_loss'))
+    assert sorted(again.arrivals) == [1, 2, 3]
+    (kept,) = again.committed
+    assert kept.arrival.sequence == started.arrival.sequence
+    assert kept.start_s == started.start_s and kept.robot == started.robot
+    np.testing.assert_array_equal(kept.motion.samples.q, started.motion.samples.q)
+    after = again.replan(now=started.start_s + 0.1)
+    assert sorted(t.arrival.sequence for t in after.tasks) == \
+        sorted(t.arrival.sequence for t in before.tasks)
+
+
+def test_a_journal_of_another_cell_or_a_foreign_file_is_refused_untouched(cell, tmp_path):
+    path = tmp_path / 'journal.jsonl'
+    CellJournal(path, cell.cell_id, 'energy_loss')
+    with pytest.raises(ConfigError, match='objective'):
+        CellJournal(path, cell.cell_id, 'effort')
+    foreign = tmp_path / 'notes.txt'
+    foreign.write_text('shopping list\n')
+    with pytest.raises(ConfigError, match='not a scheduler journal'):
+        CellJournal(foreign, cell.cell_id, 'energy_loss')
+    assert foreign.read_text() == 'shopping list\n'
+
+
+def test_a_failed_further_pick_iteration_keeps_the_first_motion_and_reports_its_offset(cell):
+    class SecondSolveFails(StretchedRuckig):
+        """Plans the time-optimal start and the first motion; the re-plan onto the
+        object fails."""
+
+        def plan(self, problem, warm):
+            if problem.objective is not Objective.TIME and warm is not None and \
+                    warm.warm_start == 'energy':
+                raise PlanningFailed('timeout: no feasible point')
+            motion = super().plan(problem, warm)
+            if problem.objective is Objective.TIME:
+                return motion
+            return Motion(motion.samples, motion.torques, motion.cost,
+                          motion.waypoint_times, 'energy')
+
+    s = CellScheduler(cell, Objective.ENERGY_LOSS, Models(), SecondSolveFails())
+    (a1, *_) = _arrivals(cell)
+    s.add(a1)
+    (task,) = s.replan(now=-10.0).tasks
+    # The first guess of the pick time (DEFAULT_PICK_FRACTION of the duration) is off,
+    # so the object is not where the kept motion grasps: the offset says by how much.
+    expected = cell.conveyor_in.speed * abs(
+        task.pick_time_s - (task.start_s + DEFAULT_PICK_FRACTION * task.duration_s))
+    assert task.pick_offset_m == pytest.approx(expected)
+    assert task.pick_offset_m > 0.005

@@ -42,7 +42,8 @@ def flow(tmp_path_factory):
 
     def scheduler(context):
         return SchedulerNode(context=context, parameter_overrides=[
-            Parameter('cell', value=str(SMALL_CELL)), Parameter('batch_window_s', value=0.3)])
+            Parameter('cell', value=str(SMALL_CELL)), Parameter('batch_window_s', value=0.3),
+            Parameter('journal_path', value=str(cache.parent / 'journal.jsonl'))])
 
     with ros_session(worker, cost_model, scheduler) as (executor, client, _):
         schedules, timelines = [], {r.name: [] for r in cell.robots}

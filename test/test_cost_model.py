@@ -202,11 +202,14 @@ def test_a_local_free_time_minimum_is_continued_from_a_cheaper_sample(ur10):
     t_true = 12.0 ** 0.25
 
     def free_time(problem, warm=None):
+        stuck = not any(c[0] == 'free_time' for c in solver.calls)    # the first solve
         solver.calls.append(('free_time', warm))
-        t = 1.2 if warm is None else t_true
-        return Solve(t, solver.cost(t) + (0.0 if warm else 5.0), float('nan'), (t,), 'free')
+        t = 1.2 if stuck else t_true
+        return Solve(t, solver.cost(t) + (5.0 if stuck else 0.0), float('nan'), (t,), 'free')
     solver.free_time = free_time
     model = build_cost_model(problem, solver)
-    assert [c for c in solver.calls if c[0] == 'free_time'][1][1] is not None
+    first, second = [c[1] for c in solver.calls if c[0] == 'free_time']
+    assert first.duration_s == pytest.approx(model.samples[0].time_s)   # from T1
+    assert second.duration_s > 1.2                    # and then from the cheaper sample
     assert model.samples[1].time_s == pytest.approx(t_true)
     assert model.samples[3].time_s == pytest.approx(3.0 * t_true)

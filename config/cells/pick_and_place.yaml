@@ -37,7 +37,7 @@ robots:
 # than the single-motion default keeps one solve to seconds.
 planning:
   interior_control_points: 2
-  quadrature_points: 10
+  quadrature_points: 8
   hull_refinement: 1
   time_budget_s: 30.0
   sample_period_s: 0.02

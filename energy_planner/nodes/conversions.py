@@ -261,6 +261,7 @@ def _options_from_msg(msg, defaults: RequestDefaults) -> tuple[SolverOptions, fl
             base,
             interior_control_points=msg.interior_control_points or base.interior_control_points,
             quadrature_points=msg.quadrature_points or base.quadrature_points,
+            hull_refinement=msg.hull_refinement or base.hull_refinement,
             time_budget_s=msg.time_budget_s or base.time_budget_s)
     return options, msg.sample_period_s or defaults.sample_period_s
 
@@ -295,6 +296,7 @@ def problem_to_msg(problem: TrajectoryProblem, robot_id: str | None = None) -> P
     options = problem.options
     msg.options.interior_control_points = options.interior_control_points
     msg.options.quadrature_points = options.quadrature_points
+    msg.options.hull_refinement = options.hull_refinement
     msg.options.time_budget_s = float(options.time_budget_s)
     return msg
 

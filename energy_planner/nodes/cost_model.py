@@ -65,6 +65,7 @@ class WorkerPool:
         self._context = node.context
         self._busy = [0] * len(self.clients)
         self._failed_at = [-np.inf] * len(self.clients)
+        self._turn = 0
         self._lock = threading.Lock()
 
     def destroy(self):
@@ -72,10 +73,15 @@ class WorkerPool:
             client.destroy()
 
     def _order(self):
+        """Workers that have not failed lately first, then the least busy; ties in turn,
+        so that several pools (nodes) on the same workers spread their solves."""
         now = time.monotonic()
         with self._lock:
-            return sorted(range(len(self.clients)), key=lambda i: (
-                now - self._failed_at[i] < FAILED_WORKER_LAST_S, self._busy[i]))
+            self._turn += 1
+            n = len(self.clients)
+            return sorted(range(n), key=lambda i: (
+                now - self._failed_at[i] < FAILED_WORKER_LAST_S, self._busy[i],
+                (i - self._turn) % n))
 
     def solve(self, problem_msg, what: str, cancel) -> object:
         """The PlanTrajectory result of ``problem_msg`` from the first worker that

@@ -72,17 +72,19 @@ def _list(values) -> str:
     return '[' + ', '.join(f"'{v}'" for v in values) + ']'
 
 
-def start_cell(env: dict) -> list[subprocess.Popen]:
+def start_cell(env: dict, out: Path) -> list[subprocess.Popen]:
     actions = [f'/{w}/plan_trajectory' for w in WORKERS]
     processes = [start_node('trajectory_service', env, '-r', f'__ns:=/{w}') for w in WORKERS]
     processes.append(start_node('cost_model', env, '-p', f'workers:={_list(actions)}'))
     for objective in OBJECTIVES:
+        journal = out / f'{objective}_journal.jsonl'     # a fresh cell every run
+        journal.unlink(missing_ok=True)
         processes.append(start_node(
             'scheduler', env, '-r', f'__ns:=/{objective}',
             '-r', 'object_arrivals:=/object_arrivals',
             '-p', f'cell:={CELL}', '-p', f'objective:={objective}',
             '-p', 'cost_model_action:=/build_cost_model',
-            '-p', f'workers:={_list(actions)}'))
+            '-p', f'workers:={_list(actions)}', '-p', f'journal_path:={journal}'))
     return processes
 
 
@@ -97,7 +99,7 @@ def run(args) -> int:
 
     print(f'== cell {cell.cell_id}: {len(cell.robots)} robots, objectives '
           f'{", ".join(OBJECTIVES)}; starting the nodes', flush=True)
-    processes = start_cell(env)
+    processes = start_cell(env, out)
     rclpy.init()
     node = rclpy.create_node('plc_bridge')
     recorder = McapRecorder(out / 'cell.mcap')
@@ -204,6 +206,9 @@ def report(cell, schedules, models, out: Path) -> bool:
         s = schedules[objective]
         ours, ours_idle = s.realized_energy, s.realized_energy + s.idle_energy
         base = s.baseline_energy - s.baseline_idle_energy
+        if not base:
+            print(f'{objective:24s} nothing scheduled')
+            continue
         print(f'{objective:24s} {ours:9.2f} {ours_idle:9.2f} {base:12.2f} '
               f'{s.baseline_energy:9.2f} {1 - ours / base:7.1%} '
               f'{1 - ours_idle / s.baseline_energy:14.1%}')

@@ -10,6 +10,8 @@ PlanTrajectory actions). Publishes each robot's timeline on ``<robot>/joint_traj
 torques) and the whole Schedule on ``schedule``; both reliable and transient_local.
 
 The cell clock is this node's ROS clock in seconds; ObjectArrival.reference_time is on it.
+Accepted arrivals and started tasks are journaled (``scheduling.cell_journal``): a
+restarted scheduler resumes them and re-plans the rest, so a PLC bridge resends nothing.
 An arrival with a bad field is refused with a log line naming the field; duplicate and
 missing sequence numbers are reported on the Schedule; an object no robot can take in
 time is reported as UNSCHEDULABLE with the reason.
@@ -35,6 +37,7 @@ from energy_planner.errors import EnergyPlannerError, InvalidRequestError
 from energy_planner.nodes import conversions, qos, runtime
 from energy_planner.nodes.cost_model import Canceled, WorkerPool, _wait
 from energy_planner.scheduling.build import SolveFailed
+from energy_planner.scheduling.cell_journal import CellJournal, default_journal_path
 from energy_planner.scheduling.cell_schedule import (CellSchedule, CellScheduler, Motion,
                                                      PlanningFailed)
 from energy_planner.trajectory import evaluate
@@ -90,9 +93,10 @@ class RosPlanner:
             msg.options.warm_start_interior_control_points = k
             msg.options.warm_start_spline_coordinates = coordinates
             msg.options.warm_start_sector_durations_s = durations
+        what = 'minimum time' if problem.duration.value is None else \
+            f'T = {problem.duration.value:.4g} s'
         try:
-            plan = self.pool.solve(msg, f'T = {problem.duration.value:.4g} s',
-                                   lambda: False).plan
+            plan = self.pool.solve(msg, what, lambda: False).plan
         except SolveFailed as error:
             raise PlanningFailed(str(error)) from None
         samples, tau = conversions.samples_from_joint_trajectory(plan.trajectory)
@@ -120,6 +124,9 @@ class SchedulerNode(Node):
             description='N_t of the dynamic program; 0: the cell file\'s'))
         self.declare_parameter('solve_timeout_s', 600.0, ParameterDescriptor(
             description='How long one cost-model build or trajectory solve may take'))
+        self.declare_parameter('journal_path', '', ParameterDescriptor(
+            description='Durable state (arrivals, started tasks) for a restart; empty: '
+                        '$ROS_HOME/energy_planner/scheduler_<cell>_<objective>.jsonl'))
 
         objective = self.get_parameter('objective').value
         runtime.check_parameter('objective', objective, objective in (
@@ -135,6 +142,9 @@ class SchedulerNode(Node):
         runtime.check_parameter('solve_timeout_s', timeout_s, 0 < timeout_s < math.inf,
                                 'must be finite and > 0')
         self.cell = load_cell(self.get_parameter('cell').value)
+        journal = CellJournal(self.get_parameter('journal_path').value or
+                              default_journal_path(self.cell.cell_id, objective),
+                              self.cell.cell_id, objective)
 
         group = ReentrantCallbackGroup()
         self.pool = WorkerPool(self, self.get_parameter('workers').value, timeout_s, group)
@@ -142,13 +152,15 @@ class SchedulerNode(Node):
             self.cell, Objective(objective),
             RosModels(self, self.get_parameter('cost_model_action').value, timeout_s, group),
             RosPlanner(self, self.pool, self.cell.sample_period_s),
-            n_time_points=n_time_points or None)
+            n_time_points=n_time_points or None, journal=journal)
         self.schedule_publisher = self.create_publisher(ScheduleMsg, 'schedule', qos.LATEST)
         self.timeline_publishers = {
             r.name: self.create_publisher(JointTrajectory, f'{r.name}/joint_trajectory',
                                           qos.LATEST) for r in self.cell.robots}
+        # The node's default (mutually exclusive) group: arrivals are taken one at a
+        # time, in the order they came.
         self.create_subscription(ObjectArrivalMsg, 'object_arrivals', self._on_arrival,
-                                 qos.ARRIVALS, callback_group=group)
+                                 qos.ARRIVALS)
         self._lock = threading.Lock()          # the core's state
         self._wake = threading.Event()
         self._stopping = False
@@ -156,7 +168,11 @@ class SchedulerNode(Node):
         self._thread.start()
         self.get_logger().info(
             f'cell {self.cell.cell_id!r}: robots {[r.name for r in self.cell.robots]}, '
-            f'objective {objective}')
+            f'objective {objective}; journal {journal.path}')
+        if self.core.arrivals:
+            self.get_logger().info(f'resumed {len(self.core.arrivals)} arrivals and '
+                                   f'{len(self.core.committed)} started tasks')
+            self._wake.set()
 
     def destroy_node(self):
         self._stopping = True

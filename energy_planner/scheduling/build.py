@@ -13,8 +13,8 @@
 At each Tᵢ the cost C*(Tᵢ) comes from the energy-optimal solve at that given duration and
 its slope dC*/dT from the envelope theorem (``trajectory.sensitivity``); at an interior
 free-time optimum the slope is zero. Solves continue from each other (T₁ from the
-time-optimal motion, T₃ from T₂, T₄ from T₃; each also tries the default initial guess
-and keeps the better), so that the samples lie on one smooth branch of C*(T) rather than
+time-optimal motion, T₂ from T₁, T₃ from T₂, T₄ from T₃; each also tries the default
+initial guess and keeps the better), so that the samples lie on one smooth branch of C*(T) rather than
 on whichever local minimum a cold start finds (the jagged curve of thesis Fig. 4.4). If
 T₃ or T₄ turns out cheaper than T₂, the free-time solve had stopped in a local minimum:
 it is continued from the cheaper sample and T₃, T₄ are placed anew.
@@ -104,7 +104,7 @@ def build_cost_model(problem: TrajectoryProblem, solver: TaskSolver, *,
     fastest = solver.minimum_time(problem)
     t1 = solver.at_duration(problem, (1.0 + T1_MARGIN) * fastest.duration_s, fastest)
     report(1, t1)
-    t2 = _least_energy(problem, solver, t1, solver.free_time(problem))
+    t2 = _least_energy(problem, solver, t1, solver.free_time(problem, t1))
     report(2, t2)
     t3, t4 = _long_times(problem, solver, t2, t_max_s, long_time_factor)
     cheaper = min((t3, t4), key=lambda s: s.cost)

@@ -17,8 +17,8 @@ Objects arrive on conveyor 1 (``cell.ObjectArrival``). On every re-plan, at cell
    schedule is that of these trajectories, not of the models). The pick point follows
    the object: the motion is planned to the object's position at the predicted pick
    time, and re-planned to its position at the planned pick time until the two agree
-   within ``PICK_TOLERANCE_M`` (at most ``PICK_ITERATIONS`` solves; each continues from
-   the previous one).
+   within ``PICK_TOLERANCE_M`` (at most ``PICK_ITERATIONS`` solves; the first continues
+   from the time-optimal motion, each further one from the previous solve).
 4. Timelines: each robot holds its home pose until its first task, then runs its tasks
    and holds its place pose between them; idle energy is the holding energy
    (``evaluate.idle_energy``) of every interval without motion over the schedule's
@@ -28,6 +28,10 @@ The baseline (thesis Table 4.1, "Reflexxes"): every task through the same joint
 waypoints by the time-optimal jerk-limited trajectory (Ruckig), timed so that it picks
 at the same moment as ours, with the idle energy of the same horizon counted (the
 thesis left it out as α).
+
+With a ``cell_journal.CellJournal`` every accepted arrival and every commit is written
+durably before it takes effect, and a new scheduler on the same journal resumes where
+the old one stopped.
 
 The core is pure Python; the scheduler node supplies ROS-backed ``ModelSource`` and
 ``Planner``.
@@ -44,7 +48,8 @@ import numpy as np
 
 from energy_planner.cell import Cell, ObjectArrival
 from energy_planner.errors import EnergyPlannerError
-from energy_planner.scheduling.build import LocalSolver, build_cost_model
+from energy_planner.scheduling.build import LocalSolver, SolveFailed, build_cost_model
+from energy_planner.scheduling.cell_journal import CellJournal, motion_arrays
 from energy_planner.scheduling.cost_model import CostModel
 from energy_planner.scheduling.scheduler import (AssumptionError, RobotTask,
                                                  SchedulingProblem, schedule)
@@ -105,8 +110,11 @@ class LocalModels:
 
     def model(self, problem, task_id):
         if task_id not in self._models:
-            self._models[task_id] = build_cost_model(problem, LocalSolver(),
-                                                     long_time_factor=self.long_time_factor)
+            try:
+                self._models[task_id] = build_cost_model(
+                    problem, LocalSolver(), long_time_factor=self.long_time_factor)
+            except SolveFailed as error:
+                raise PlanningFailed(f'cost model {task_id!r}: {error}') from None
         return self._models[task_id]
 
 
@@ -258,7 +266,7 @@ class CellScheduler:
 
     def __init__(self, cell: Cell, objective: Objective, models: ModelSource,
                  planner: Planner, *, n_time_points: int | None = None,
-                 commit_lead_s: float | None = None):
+                 commit_lead_s: float | None = None, journal: CellJournal | None = None):
         if objective is Objective.TIME:
             raise ValueError('a cell is scheduled for an energy objective, not time')
         self.cell = cell
@@ -274,6 +282,25 @@ class CellScheduler:
         self.tentative: list[TaskPlan] = []
         self._pick_fraction = [DEFAULT_PICK_FRACTION] * len(cell.robots)
         self._realized: dict[tuple, TaskPlan] = {}
+        self.journal = None
+        if journal is not None:
+            self._restore(journal)
+        self.journal = journal
+
+    def _restore(self, journal: CellJournal) -> None:
+        """The arrivals and committed tasks of an earlier run (``cell_journal``)."""
+        arrivals, commits = journal.load()
+        for arrival in arrivals:
+            self.add(arrival)
+        for c in commits:
+            samples, torques = motion_arrays(c)
+            motion = Motion(samples, torques, float(c['cost']), np.array(c['waypoint_times']))
+            self.committed.append(TaskPlan(
+                self.arrivals[int(c['sequence'])], int(c['robot']), bool(c['from_home']),
+                float(c['start_s']), float(c['duration_s']), float(c['pick_time_s']),
+                float(c['pick_coordinate']), float(c['pick_offset_m']),
+                float(c['predicted_energy']), motion, np.array(c['waypoints']),
+                committed=True))
 
     # --- arrivals --------------------------------------------------------------------------
 
@@ -284,6 +311,8 @@ class CellScheduler:
         if seq in self.arrivals:
             self.duplicates.append(seq)
             return f'duplicate sequence {seq} (object {arrival.object_id!r}) ignored'
+        if self.journal is not None:
+            self.journal.arrival(arrival)
         warning = None
         if self.arrivals:
             last = max(self.arrivals)
@@ -303,6 +332,8 @@ class CellScheduler:
         lead = now + self.commit_lead_s
         for task in self.tentative:
             if task.start_s < lead:
+                if self.journal is not None:
+                    self.journal.commit(task)
                 self.committed.append(dataclasses.replace(task, committed=True))
         done = {t.arrival.sequence for t in self.committed}
         pending = [a for s, a in sorted(self.arrivals.items()) if s not in done]
@@ -344,9 +375,19 @@ class CellScheduler:
                     continue
                 windows[(i, j)] = (lo, hi)
         origin = min((w[0] for w in windows.values()), default=lead)
+        models, failed = {}, {}
+        for i in sorted({i for i, _ in windows}):
+            try:
+                models[i] = (self._model(i, False), self._model(i, True) if at_home[i]
+                             else None)
+            except (PlanningFailed, EnergyPlannerError) as error:
+                failed[i] = f'{cell.robots[i].name}: no cost model: {error}'
+                log.error('%s', failed[i])
         for (i, j), (lo, hi) in windows.items():
-            model = self._model(i, False)
-            first = self._model(i, True) if at_home[i] else None
+            if i in failed:
+                reasons.setdefault(j, []).append(failed[i])
+                continue
+            model, first = models[i]
             shortest = model.t_min_s if first is None else max(model.t_min_s, first.t_min_s)
             longest = model.t_max_s if first is None else min(model.t_max_s, first.t_max_s)
             pairs[(i, j)] = RobotTask(cost=model, first_cost=first, start_min=lo - origin,
@@ -385,23 +426,47 @@ class CellScheduler:
         return tasks, unscheduled, optimal, message or result.message
 
     def _realize(self, arrival, robot, from_home, start, duration, predicted) -> TaskPlan:
-        """The task optimized at ``duration``, with the pick point on the object."""
+        """The task optimized at ``duration``, with the pick point on the object.
+
+        The first solve starts from the time-optimal motion to the same pick point,
+        time-scaled (feasible, where the default initial guess of a four-sector motion
+        often is not, and a solution for another pick point is not either); each further
+        solve moves the pick point to where the object is at the planned pick and
+        continues from the previous motion. A further solve that fails keeps the
+        previous motion, with its pick offset reported.
+        """
         key = (robot, arrival.sequence, from_home, round(start, 6), round(duration, 6))
         if key in self._realized:
             return self._realized[key]
-        cell, motion = self.cell, None
+        cell = self.cell
         pick_time = start + self._pick_fraction[robot] * duration
+        kept = None
         for _ in range(PICK_ITERATIONS):
+            pick = cell.object_position(arrival, pick_time)
             problem = cell.task_problem(robot, self.objective, from_home=from_home,
-                                        arrival=arrival,
-                                        pick=cell.object_position(arrival, pick_time),
+                                        arrival=arrival, pick=pick,
                                         duration=Duration.given(duration))
-            motion = self.planner.plan(problem, motion)
-            planned = start + float(motion.waypoint_times[cell.pick_waypoint])
-            offset = cell.conveyor_in.speed * abs(planned - pick_time)
-            pick_time = planned
-            if offset <= PICK_TOLERANCE_M:
+            try:
+                if kept is None:
+                    fastest = cell.task_problem(robot, Objective.TIME, from_home=from_home,
+                                                arrival=arrival, pick=pick)
+                    warm = self.planner.plan(fastest, None)
+                else:
+                    warm = kept[0]
+                motion = self.planner.plan(problem, warm)
+            except PlanningFailed:
+                if kept is None:
+                    raise
+                log.info('%s, object %s: a further pick iteration failed; keeping the pick '
+                         '%.1f mm from the object', cell.robots[robot].name, arrival.object_id,
+                         1e3 * kept[3])
                 break
+            planned = start + float(motion.waypoint_times[cell.pick_waypoint])
+            kept = (motion, problem, planned, cell.conveyor_in.speed * abs(planned - pick_time))
+            pick_time = planned
+            if kept[3] <= PICK_TOLERANCE_M:
+                break
+        motion, problem, pick_time, offset = kept
         self._pick_fraction[robot] = (pick_time - start) / duration
         task = TaskPlan(arrival, robot, from_home, start, duration, pick_time,
                         cell.belt_coordinate(arrival, pick_time), offset, float(predicted),
