@@ -119,3 +119,38 @@ def test_the_schedule_uses_less_energy_than_the_time_optimal_baseline(flow):
     assert schedule.realized_energy == pytest.approx(
         sum(t.realized_energy for t in schedule.tasks
             if t.status != ScheduledTask.UNSCHEDULABLE))
+
+
+def test_a_burst_of_a_thousand_arrivals_loses_none(tmp_path):
+    """1000 ObjectArrivals published at once: every one reaches the Schedule (here as
+    UNSCHEDULABLE with its reason: they are all past both picking areas, which keeps the
+    test free of optimizations), no sequence reported missing or duplicated."""
+    def scheduler(context):
+        return SchedulerNode(context=context, parameter_overrides=[
+            Parameter('cell', value=str(SMALL_CELL)), Parameter('batch_window_s', value=1.0),
+            Parameter('journal_path', value=str(tmp_path / 'journal.jsonl'))])
+
+    with ros_session(scheduler) as (executor, client, _):
+        latest = []
+        client.create_subscription(Schedule, 'schedule', latest.append, qos.LATEST)
+        arrivals = client.create_publisher(ObjectArrival, 'object_arrivals', qos.ARRIVALS)
+        spin = threading.Thread(target=executor.spin, daemon=True)
+        spin.start()
+        deadline = time.monotonic() + 10
+        while arrivals.get_subscription_count() == 0 and time.monotonic() < deadline:
+            time.sleep(0.05)
+        now = client.get_clock().now().nanoseconds * 1e-9
+        for k in range(1, 1001):
+            msg = ObjectArrival(object_id=f'o{k}', sequence=k, reference_time=_stamp(now))
+            msg.position.x = 100.0 + k          # far downstream of every picking area
+            arrivals.publish(msg)
+        deadline = time.monotonic() + 60
+        while time.monotonic() < deadline and not (
+                latest and len(latest[-1].tasks) == 1000):
+            time.sleep(0.1)
+        executor.shutdown()
+    schedule = latest[-1]
+    assert sorted(t.sequence for t in schedule.tasks) == list(range(1, 1001))
+    assert all(t.status == ScheduledTask.UNSCHEDULABLE and 'leaves the picking area' in t.reason
+               for t in schedule.tasks)
+    assert list(schedule.missing_sequences) == [] and list(schedule.duplicate_sequences) == []
