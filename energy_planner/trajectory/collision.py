@@ -102,16 +102,15 @@ class CollisionGeometry:
         self.model = model
         self.data = model.createData()
         self.geometry = pin.GeometryModel()
-        self.joints = []
-        for c in collision.capsules:
-            frame = model.frames[model.getFrameId(c.link)]
-            self._add(c.name, frame.parentJoint, frame.placement * _capsule_placement(c),
-                      _capsule_shape(c))
-        n_capsules = len(collision.capsules)
+        objects = _capsule_objects(robot)
+        n_capsules = len(objects)
         to_base = robot.base_pose.inverse()
         for o in tuple(collision.obstacles) + tuple(obstacles):
             shape = coal.Box(*o.size) if o.kind == BOX else coal.Cylinder(*o.size)
-            self._add(o.name, 0, to_base * o.pose, shape)
+            objects.append(pin.GeometryObject(o.name, 0, to_base * o.pose, shape))
+        for g in objects:
+            self.geometry.addGeometryObject(g)
+        self.joints = [g.parentJoint for g in objects]
         self.pairs = list(collision.self_pairs)
         self.pairs += [(i, n_capsules + k) for k in range(len(self.joints) - n_capsules)
                        for i in range(n_capsules) if self.joints[i] != 0]
@@ -136,10 +135,6 @@ class CollisionGeometry:
         # Pair p needs a sample every v_max / v_p of the grid the fastest pair needs.
         self.strides = np.maximum(np.floor(self.max_point_speed /
                                            np.maximum(self.pair_speed, 1e-12)), 1).astype(int)
-
-    def _add(self, name, joint, placement, shape):
-        self.geometry.addGeometryObject(pin.GeometryObject(name, joint, placement, shape))
-        self.joints.append(joint)
 
     @property
     def n_pairs(self) -> int:
@@ -252,6 +247,17 @@ def _clearance(distance, point1, point2, names, t) -> Clearance:
                      names[i], point1[k, i].copy(), point2[k, i].copy(), per_pair)
 
 
+def _capsule_objects(robot) -> list:
+    """The robot's capsules as GeometryObjects on their links' joints."""
+    model, objects = robot.model, []
+    for c in robot.collision.capsules:
+        frame = model.frames[model.getFrameId(c.link)]
+        objects.append(pin.GeometryObject(c.name, frame.parentJoint,
+                                          frame.placement * _capsule_placement(c),
+                                          _capsule_shape(c)))
+    return objects
+
+
 def _capsule_placement(c: Capsule) -> pin.SE3:
     """coal's capsule lies along its local z, centered: rotate z onto b − a."""
     axis = c.b - c.a
@@ -301,13 +307,9 @@ def min_distance_between(robot_a, samples_a: np.ndarray, robot_b,
     placed = []
     for robot, q in bodies:
         geometry = pin.GeometryModel()
-        model = robot.model
-        for c in robot.collision.capsules:
-            frame = model.frames[model.getFrameId(c.link)]
-            geometry.addGeometryObject(pin.GeometryObject(
-                c.name, frame.parentJoint, frame.placement * _capsule_placement(c),
-                _capsule_shape(c)))
-        placed.append((robot, q, model, model.createData(), geometry,
+        for g in _capsule_objects(robot):
+            geometry.addGeometryObject(g)
+        placed.append((robot, q, robot.model, robot.model.createData(), geometry,
                        pin.GeometryData(geometry)))
     shapes = [[g.geometry for g in p[4].geometryObjects] for p in placed]
     names = [(a.name, b.name) for a in placed[0][4].geometryObjects

@@ -74,6 +74,9 @@ COLLISION_ROW_SCALE_M = 0.1
 # solve, and after a run.
 COLLISION_WORKING_BAND_M = 0.05
 COLLISION_GROWTH_BAND_M = 0.005
+# A run that ends with a pair this far inside the margin resumes from a point where the
+# clearances held [m].
+COLLISION_RESTART_M = 0.01
 # The dense check accepts clearances down to margin − this [m]; its grid is this many
 # times finer than the collision samples' bound (and never coarser than the referee's).
 CLEARANCE_TOLERANCE_M = 1e-4
@@ -221,8 +224,8 @@ class TrajectoryOptimizer:
         q = basis @ z
         d = self.collision.distance_values(q)
         samples, pairs = self._collision_index[s]
-        value = (self.problem.options.collision_margin_m - d[samples, pairs]) / \
-            COLLISION_ROW_SCALE_M
+        margin = self.problem.options.collision_margin_m
+        value = (margin - d[samples, pairs]) / COLLISION_ROW_SCALE_M
         sample, pair = samples[rows], pairs[rows]
         grad = self.collision.jacobian(q, sample, pair)
         d_z = -np.einsum('rj,rk->rkj', grad, basis[sample]) / COLLISION_ROW_SCALE_M
@@ -480,6 +483,19 @@ class TrajectoryOptimizer:
             start = stop + self._n_collision_rows(s)
         return out
 
+    def _clearance_violation(self, x: np.ndarray) -> float:
+        """max(m − d) over the clearance rows at x [m] (−inf without them)."""
+        inequality = self.evaluate(x).inequality
+        worst, start = -np.inf, 0
+        for s, points in enumerate(self.points):
+            start += 2 * len(points.torque) * self.robot.dof + len(self._hull_rows[s])
+            n = self._n_collision_rows(s)
+            if n:
+                worst = max(worst, float(inequality[start:start + n].max()) *
+                            COLLISION_ROW_SCALE_M)
+            start += n
+        return worst
+
     def set_working_set(self, x: np.ndarray, margin: float,
                         hull_margin: float | None = None,
                         collision_band_m: float | None = None) -> bool:
@@ -585,7 +601,9 @@ class TrajectoryOptimizer:
 
         The working set starts with the rows within WORKING_MARGIN of their limit at x0;
         whenever a solve ends with a row outside the set violated, those near their limit
-        join and the solve resumes from there.
+        join and the solve resumes from there; from the best feasible point (or the run's
+        own start, where the clearances held) instead when the run ended with a pair more
+        than COLLISION_RESTART_M inside the collision margin.
 
         Returns the best point seen that satisfies every row, x0 included (None if none),
         and the stopping reason.
@@ -600,6 +618,7 @@ class TrajectoryOptimizer:
             # itself: a solve that runs out of time in infeasible iterates returns it.
             best_x, best_cost = x, self.evaluate(x).cost
         while True:
+            start = x
             candidate, reason = self._solve_working_set(x, deadline, feedback, cancel,
                                                         counter if counter is not None else [0])
             if candidate is not None:
@@ -611,6 +630,14 @@ class TrajectoryOptimizer:
                     not self.set_working_set(x, GROWTH_MARGIN,
                                              collision_band_m=COLLISION_GROWTH_BAND_M):
                 return best_x, reason
+            if self._clearance_violation(x) > COLLISION_RESTART_M:
+                # SLSQP rarely finds its way out from deep inside another body: resume
+                # from the best feasible point, or from this run's start where the
+                # clearances held, with the rows that just joined.
+                if best_x is not None:
+                    x = best_x
+                elif self._clearance_violation(start) <= 0.0:
+                    x = start
 
     def _solve_working_set(self, x0, deadline, feedback, cancel, counter):
         """One SLSQP run on the working set, in preconditioned variables
