@@ -3,7 +3,8 @@ that are checked, and static obstacles (boxes, cylinders) in the world frame —
 a robot YAML's ``collision`` section and of a cell YAML's ``obstacles`` (issue 7).
 
 Checked pairs: every two capsules on non-adjacent links (neither link's joint is the
-other's or its parent's), except the pairs a model excludes as structurally in contact.
+other's or its parent's), except the pairs a model excludes because the link geometry
+decides them in every configuration (always within the margin, or never near).
 Distances and their Jacobians are computed in ``trajectory.collision``.
 """
 from __future__ import annotations
@@ -91,7 +92,7 @@ def collision_model_from_config(section, model: pin.Model, source: str) -> Colli
           capsules:
             - {name: upper_arm, link: upper_arm_link, a: [0, 0, 0], b: [0, 0, 0.612],
                radius: 0.075}
-          exclude_pairs: [[wrist_1, wrist_3]]     # non-adjacent, yet always in contact
+          exclude_pairs: [[wrist_1, wrist_3]]     # decided by the geometry alone
 
     Raises:
         ConfigError: naming the file and the key.
