@@ -125,6 +125,8 @@ class Cell:
         n_time_points: N_t of the dynamic program.
         long_time_factor: T4 = factor · T2 of the cost models.
         commit_lead_s: Tasks that start sooner than this after a re-plan stay as planned.
+        pick_tolerance_m: How far from the object the gripper may close (its capture
+            range): a planned pick within this distance of the object is accepted.
         demo_arrivals: (count, first belt coordinate, spacing) of the objects that are on
             conveyor 1 when the cell starts.
     """
@@ -140,6 +142,7 @@ class Cell:
     n_time_points: int
     long_time_factor: float
     commit_lead_s: float
+    pick_tolerance_m: float
     demo_arrivals: tuple[int, float, float]
 
     def robot_index(self, name: str) -> int:
@@ -330,6 +333,8 @@ def _parse_cell(data, path: Path, where) -> Cell:
                                  'scheduling.long_time_factor', where),
         commit_lead_s=_number(scheduling.get('commit_lead_s', 1.0), 'scheduling.commit_lead_s',
                               where),
+        pick_tolerance_m=_number(scheduling.get('pick_tolerance_m', 0.01),
+                                 'scheduling.pick_tolerance_m', where),
         demo_arrivals=(int(_number(arrivals.get('count', 0), 'arrivals.count', where)),
                        _number(arrivals.get('first_position', 0.0), 'arrivals.first_position',
                                where),

@@ -157,7 +157,7 @@ def test_every_object_is_scheduled_within_its_window_on_continuous_timelines(cel
     for task in plan.tasks:
         t_in, t_out = cell.start_window(task.robot, task.arrival)
         assert t_in - 1e-9 <= task.start_s <= t_out + 1e-9
-        assert task.pick_offset_m <= 0.005
+        assert task.pick_offset_m <= cell.pick_tolerance_m
         by_robot.setdefault(task.robot, []).append(task)
     for robot, tasks in by_robot.items():
         assert tasks[0].from_home and not any(t.from_home for t in tasks[1:])
@@ -326,18 +326,17 @@ def test_a_journal_of_another_cell_or_a_foreign_file_is_refused_untouched(cell, 
 
 def test_a_failed_further_pick_iteration_keeps_the_first_motion_and_reports_its_offset(cell):
     class SecondSolveFails(StretchedRuckig):
-        """Plans the time-optimal start and the first motion; the re-plan onto the
+        """Plans the time-optimal starts and the first motion; the re-plan onto the
         object fails."""
 
+        energy_solves = 0
+
         def plan(self, problem, warm):
-            if problem.objective is not Objective.TIME and warm is not None and \
-                    warm.warm_start == 'energy':
-                raise PlanningFailed('timeout: no feasible point')
-            motion = super().plan(problem, warm)
-            if problem.objective is Objective.TIME:
-                return motion
-            return Motion(motion.samples, motion.torques, motion.cost,
-                          motion.waypoint_times, 'energy')
+            if problem.objective is not Objective.TIME:
+                self.energy_solves += 1
+                if self.energy_solves > 1:
+                    raise PlanningFailed('timeout: no feasible point')
+            return super().plan(problem, warm)
 
     s = CellScheduler(cell, Objective.ENERGY_LOSS, Models(), SecondSolveFails())
     (a1, *_) = _arrivals(cell)
@@ -348,4 +347,4 @@ def test_a_failed_further_pick_iteration_keeps_the_first_motion_and_reports_its_
     expected = cell.conveyor_in.speed * abs(
         task.pick_time_s - (task.start_s + DEFAULT_PICK_FRACTION * task.duration_s))
     assert task.pick_offset_m == pytest.approx(expected)
-    assert task.pick_offset_m > 0.005
+    assert task.pick_offset_m > cell.pick_tolerance_m

@@ -39,13 +39,14 @@ planning:
   interior_control_points: 2
   quadrature_points: 8
   hull_refinement: 1
-  time_budget_s: 30.0
+  time_budget_s: 60.0
   sample_period_s: 0.02
 
 scheduling:
   n_time_points: 200                # N_t of the dynamic program
   long_time_factor: 3.0             # T4 = factor * T2 of the cost models
   commit_lead_s: 1.0                # tasks starting sooner than this are not re-planned
+  pick_tolerance_m: 0.01            # the gripper's capture range [m]
 
 # The six objects of thesis 4.4, already on conveyor 1 in order when the cell starts:
 # what `make demo` sends as ObjectArrival messages (reference_time = the cell start).

@@ -17,8 +17,9 @@ Objects arrive on conveyor 1 (``cell.ObjectArrival``). On every re-plan, at cell
    schedule is that of these trajectories, not of the models). The pick point follows
    the object: the motion is planned to the object's position at the predicted pick
    time, and re-planned to its position at the planned pick time until the two agree
-   within ``PICK_TOLERANCE_M`` (at most ``PICK_ITERATIONS`` solves; the first continues
-   from the time-optimal motion, each further one from the previous solve).
+   within the cell's ``pick_tolerance_m`` (at most ``PICK_ITERATIONS`` solves, each
+   from the time-optimal motion to its pick point; the pick's place in the motion is
+   learned per robot and kind of task, so that the first guess is usually close).
 4. Timelines: each robot holds its home pose until its first task, then runs its tasks
    and holds its place pose between them; idle energy is the holding energy
    (``evaluate.idle_energy``) of every interval without motion over the schedule's
@@ -61,7 +62,6 @@ from energy_planner.trajectory.problem import Duration, TrajectoryProblem
 
 log = logging.getLogger(__name__)
 
-PICK_TOLERANCE_M = 0.005
 PICK_ITERATIONS = 3
 # First guess of the pick's passing time as a fraction of the task's duration, until a
 # robot's first planned task gives its own.
@@ -156,7 +156,7 @@ class TaskPlan:
         pick_coordinate: Belt coordinate of the object at the pick [m] (inside the
             picking area or not).
         pick_offset_m: How far the object is from the planned grasp point at the pick
-            (≤ ``PICK_TOLERANCE_M`` unless the iterations ran out).
+            (≤ ``cell.pick_tolerance_m`` unless the iterations ran out).
         predicted_energy: C*(duration) of the cost model.
         motion: The optimized motion.
         waypoints: Its joint waypoints, shape (5, dof) (for the baseline).
@@ -280,7 +280,7 @@ class CellScheduler:
         self.duplicates: list[int] = []
         self.committed: list[TaskPlan] = []
         self.tentative: list[TaskPlan] = []
-        self._pick_fraction = [DEFAULT_PICK_FRACTION] * len(cell.robots)
+        self._pick_fraction: dict[tuple, float] = {}      # (robot, from_home) → t_pick / T
         self._realized: dict[tuple, TaskPlan] = {}
         self.journal = None
         if journal is not None:
@@ -428,32 +428,28 @@ class CellScheduler:
     def _realize(self, arrival, robot, from_home, start, duration, predicted) -> TaskPlan:
         """The task optimized at ``duration``, with the pick point on the object.
 
-        The first solve starts from the time-optimal motion to the same pick point,
-        time-scaled (feasible, where the default initial guess of a four-sector motion
-        often is not, and a solution for another pick point is not either); each further
-        solve moves the pick point to where the object is at the planned pick and
-        continues from the previous motion. A further solve that fails keeps the
-        previous motion, with its pick offset reported.
+        Each solve starts from the time-optimal motion to its pick point, time-scaled
+        (feasible, where the default initial guess of a four-sector motion often is not,
+        and a solution for another pick point is not either); each further solve moves
+        the pick point to where the object is at the planned pick. A further solve that
+        fails keeps the previous motion, with its pick offset reported.
         """
         key = (robot, arrival.sequence, from_home, round(start, 6), round(duration, 6))
         if key in self._realized:
             return self._realized[key]
         cell = self.cell
-        pick_time = start + self._pick_fraction[robot] * duration
+        pick_time = start + self._pick_fraction.get((robot, from_home),
+                                                    DEFAULT_PICK_FRACTION) * duration
         kept = None
         for _ in range(PICK_ITERATIONS):
             pick = cell.object_position(arrival, pick_time)
             problem = cell.task_problem(robot, self.objective, from_home=from_home,
                                         arrival=arrival, pick=pick,
                                         duration=Duration.given(duration))
+            fastest = cell.task_problem(robot, Objective.TIME, from_home=from_home,
+                                        arrival=arrival, pick=pick)
             try:
-                if kept is None:
-                    fastest = cell.task_problem(robot, Objective.TIME, from_home=from_home,
-                                                arrival=arrival, pick=pick)
-                    warm = self.planner.plan(fastest, None)
-                else:
-                    warm = kept[0]
-                motion = self.planner.plan(problem, warm)
+                motion = self.planner.plan(problem, self.planner.plan(fastest, None))
             except PlanningFailed:
                 if kept is None:
                     raise
@@ -464,10 +460,10 @@ class CellScheduler:
             planned = start + float(motion.waypoint_times[cell.pick_waypoint])
             kept = (motion, problem, planned, cell.conveyor_in.speed * abs(planned - pick_time))
             pick_time = planned
-            if kept[3] <= PICK_TOLERANCE_M:
+            if kept[3] <= cell.pick_tolerance_m:
                 break
         motion, problem, pick_time, offset = kept
-        self._pick_fraction[robot] = (pick_time - start) / duration
+        self._pick_fraction[(robot, from_home)] = (pick_time - start) / duration
         task = TaskPlan(arrival, robot, from_home, start, duration, pick_time,
                         cell.belt_coordinate(arrival, pick_time), offset, float(predicted),
                         motion, np.array([w.position for w in problem.waypoints]))

@@ -45,6 +45,7 @@ scheduling:
   n_time_points: 100                # N_t of the dynamic program
   long_time_factor: 3.0             # T4 = factor * T2 of the cost models
   commit_lead_s: 1.0                # tasks starting sooner than this are not re-planned
+  pick_tolerance_m: 0.01            # the gripper's capture range [m]
 
 # The six objects of thesis 4.4, already on conveyor 1 in order when the cell starts:
 # what `make demo` sends as ObjectArrival messages (reference_time = the cell start).
