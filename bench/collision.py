@@ -10,8 +10,8 @@ the solve time and the minimum clearance by the dense check of ``optimizer.check
   collisions on and ``STARTS`` without (where one happens to clear); target: the default
   P1 plan with collisions on costs at most 10% more;
 * a task of the pick-and-place cell (robot 1, from home, energy loss, free duration,
-  the cell's options): off and on, against the cell's obstacles (both conveyors, the
-  other robot's base) and the self pairs;
+  the cell's options): off, and on (against the cell's obstacles: both conveyors, the
+  other robot's base, and the self pairs) with a budget of ``CELL_BUDGET_S``;
 * the cost of one evaluation (objective, every row, working-set Jacobian) with and
   without the clearance rows, at P1's initial guess;
 * distances: coal through ``pinocchio.computeDistances`` against the closed-form
@@ -55,6 +55,7 @@ QUICK_STARTS = 3
 REFERENCE_PROBLEM = 'P1-effort-fixed'
 P1_TARGET = 0.10                      # relative cost over the best collision-free reference
 EVALUATION_REPEATS = 20
+CELL_BUDGET_S = 150.0                 # the cell task with clearance (the cell's own: off)
 DISTANCE_SAMPLES = 500
 OFF = SolverOptions()
 ON = SolverOptions(check_collisions=True)
@@ -110,7 +111,7 @@ def _cell_task() -> dict:
     cell = load_cell('pick_and_place')
     problem = cell.task_problem(0, Objective.ENERGY_LOSS, from_home=True)
     checked = dataclasses.replace(problem, options=dataclasses.replace(
-        problem.options, check_collisions=True))
+        problem.options, check_collisions=True, time_budget_s=CELL_BUDGET_S))
     return {'off': _record(plan(problem), checked), 'on': _record(plan(checked), checked),
             'obstacles': [o.name for o in problem.robot.collision.obstacles]}
 
@@ -279,7 +280,7 @@ def markdown(data) -> str:
         f'The cell task ({", ".join(cell["obstacles"])} and the self pairs) uses the cell\'s '
         f'options (2 interior control points, 10 quadrature points, 4 sectors). '
         f'"time budget reached" marks a plan that is the best feasible point when the '
-        f'budget (10 s; the cell: its own) ran out.', '',
+        f'budget ran out (10 s; the cell task: its own off, {CELL_BUDGET_S:g} s on).', '',
         f'P1 reference (cheapest plan clearing the margin among {reference["starts"]} starts '
         f'with and {reference["starts"]} without the clearance rows): '
         f'{common.fmt(reference["cost"], 6)} (from the run with collisions '

@@ -71,8 +71,10 @@ XTOL_REL = 1e-8
 # Clearance rows c = (m − d) / COLLISION_ROW_SCALE_M ≤ 0: of order one, like the ratios.
 COLLISION_ROW_SCALE_M = 0.1
 # Clearance rows within this distance of the margin join the working set at the start of a
-# solve, and after a run.
-COLLISION_WORKING_BAND_M = 0.05
+# solve, and after a run. A wide start: a run that ignores a pair drives deep into it and
+# rarely recovers (the cell task of bench/collision.py: no feasible point in 120 s with
+# 0.05 m, a plan in 150 s with 0.3 m).
+COLLISION_WORKING_BAND_M = 0.3
 COLLISION_GROWTH_BAND_M = 0.005
 # A run that ends with a pair this far inside the margin resumes from a point where the
 # clearances held [m].
