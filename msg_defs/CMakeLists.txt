@@ -13,6 +13,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/ErrorCode.msg"
   "msg/Waypoint.msg"
   "msg/Payload.msg"
+  "msg/Obstacle.msg"
   "msg/PlanOptions.msg"
   "msg/TrajectoryProblem.msg"
   "msg/ConstraintReport.msg"

@@ -13,15 +13,18 @@ from dataclasses import dataclass
 from typing import Mapping
 
 import numpy as np
+import pinocchio as pin
 from builtin_interfaces.msg import Duration as DurationMsg
 from energy_planner_msgs.msg import (BaselineReport, ConstraintReport, CostModel as CostModelMsg,
-                                     ErrorCode, Payload as PayloadMsg, TrajectoryPlan,
-                                     Waypoint as WaypointMsg)
+                                     ErrorCode, Obstacle as ObstacleMsg, Payload as PayloadMsg,
+                                     TrajectoryPlan, Waypoint as WaypointMsg)
+from energy_planner_msgs.msg import PlanOptions as PlanOptionsMsg
 from energy_planner_msgs.msg import TrajectoryProblem as ProblemMsg
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from energy_planner.errors import (EnergyPlannerError, InfeasibleError, InvalidRequestError,
                                    UnknownRobotError)
+from energy_planner.geometry import BOX, CYLINDER, Obstacle
 from energy_planner.robot import Payload, Robot
 from energy_planner.scheduling.cost_model import CostModel, CostSample, ModelForm
 from energy_planner.trajectory import evaluate, ik
@@ -118,7 +121,8 @@ def plan_request_from_msg(msg: ProblemMsg, robots: Mapping[str, Robot],
         waypoints = resolve_task_space(robot, waypoints)
         options, sample_period = _options_from_msg(msg.options, defaults)
         problem = TrajectoryProblem(robot, tuple(waypoints), OBJECTIVES[msg.objective],
-                                    duration_from_msg(msg), options)
+                                    duration_from_msg(msg), options,
+                                    obstacles_from_msg(msg.obstacles))
         if problem.duration.value is not None:
             check_output_samples(problem.duration.value, sample_period, '')
         initial = _warm_start_from_msg(msg.options, problem)
@@ -233,6 +237,43 @@ def waypoint_from_msg(msg: WaypointMsg, robot: Robot, field: str):
     raise InvalidRequestError(f'{field}.space', f'unknown space {msg.space}')
 
 
+_SHAPES = {ObstacleMsg.BOX: (BOX, 3), ObstacleMsg.CYLINDER: (CYLINDER, 2)}
+
+
+def obstacles_from_msg(msgs) -> tuple[Obstacle, ...]:
+    """Obstacle messages as core obstacles (world frame).
+
+    Raises:
+        InvalidRequestError: naming ``obstacles[i]`` and the field.
+    """
+    out = []
+    for i, msg in enumerate(msgs):
+        field = f'obstacles[{i}]'
+        if msg.shape not in _SHAPES:
+            raise InvalidRequestError(f'{field}.shape', f'unknown shape {msg.shape}')
+        kind, n = _SHAPES[msg.shape]
+        size = np.asarray(msg.dimensions, dtype=float)
+        if size.shape != (n,) or not np.all(np.isfinite(size)) or np.any(size <= 0):
+            raise InvalidRequestError(f'{field}.dimensions',
+                                      f'a {kind} takes {n} finite sizes > 0, got {list(size)}')
+        p, o = msg.pose.position, msg.pose.orientation
+        pose = ik.pose_from_position_quaternion([p.x, p.y, p.z], [o.x, o.y, o.z, o.w],
+                                                field=f'{field}.pose')
+        out.append(Obstacle(msg.name or f'obstacle{i}', kind, pose, tuple(size.tolist())))
+    return tuple(out)
+
+
+def obstacle_to_msg(obstacle: Obstacle) -> ObstacleMsg:
+    msg = ObstacleMsg(name=obstacle.name, dimensions=[float(v) for v in obstacle.size])
+    msg.shape = ObstacleMsg.BOX if obstacle.kind == BOX else ObstacleMsg.CYLINDER
+    x, y, z, w = pin.Quaternion(obstacle.pose.rotation).coeffs()
+    msg.pose.position.x, msg.pose.position.y, msg.pose.position.z = \
+        (float(v) for v in obstacle.pose.translation)
+    msg.pose.orientation.x, msg.pose.orientation.y = float(x), float(y)
+    msg.pose.orientation.z, msg.pose.orientation.w = float(z), float(w)
+    return msg
+
+
 def duration_from_msg(msg: ProblemMsg) -> Duration:
     if msg.duration_mode == ProblemMsg.DURATION_GIVEN:
         return Duration.given(_positive(msg.duration_s, 'duration_s'))
@@ -252,18 +293,27 @@ def _positive(value: float, field: str) -> float:
 
 def _options_from_msg(msg, defaults: RequestDefaults) -> tuple[SolverOptions, float]:
     base = defaults.options
-    for field in ('sample_period_s', 'time_budget_s'):
+    for field in ('sample_period_s', 'time_budget_s', 'collision_margin_m'):
         value = getattr(msg, field)
         if not math.isfinite(value) or value < 0:
             raise InvalidRequestError(f'options.{field}', f'must be finite and >= 0, got {value}')
+    if msg.collisions not in _COLLISIONS:
+        raise InvalidRequestError('options.collisions', f'unknown value {msg.collisions}')
     with _prefixed('options'):
         options = dataclasses.replace(
             base,
             interior_control_points=msg.interior_control_points or base.interior_control_points,
             quadrature_points=msg.quadrature_points or base.quadrature_points,
             hull_refinement=msg.hull_refinement or base.hull_refinement,
-            time_budget_s=msg.time_budget_s or base.time_budget_s)
+            time_budget_s=msg.time_budget_s or base.time_budget_s,
+            check_collisions=_COLLISIONS[msg.collisions]
+            if msg.collisions != PlanOptionsMsg.COLLISIONS_DEFAULT else base.check_collisions,
+            collision_margin_m=msg.collision_margin_m or base.collision_margin_m)
     return options, msg.sample_period_s or defaults.sample_period_s
+
+
+_COLLISIONS = {PlanOptionsMsg.COLLISIONS_DEFAULT: None, PlanOptionsMsg.COLLISIONS_ON: True,
+               PlanOptionsMsg.COLLISIONS_OFF: False}
 
 
 def problem_to_msg(problem: TrajectoryProblem, robot_id: str | None = None) -> ProblemMsg:
@@ -298,6 +348,10 @@ def problem_to_msg(problem: TrajectoryProblem, robot_id: str | None = None) -> P
     msg.options.quadrature_points = options.quadrature_points
     msg.options.hull_refinement = options.hull_refinement
     msg.options.time_budget_s = float(options.time_budget_s)
+    msg.options.collisions = PlanOptionsMsg.COLLISIONS_ON if options.check_collisions else \
+        PlanOptionsMsg.COLLISIONS_OFF
+    msg.options.collision_margin_m = float(options.collision_margin_m)
+    msg.obstacles = [obstacle_to_msg(o) for o in problem.obstacles]
     return msg
 
 
@@ -345,7 +399,9 @@ def plan_to_msg(result: PlanResult, sample_period_s: float,
             max_velocity_ratio=float(result.limits.velocity),
             max_acceleration_ratio=float(result.limits.acceleration),
             max_position_ratio=float(result.limits.position),
-            max_boundary_error=float(result.boundary_error))
+            max_boundary_error=float(result.boundary_error),
+            min_clearance_m=float(result.clearance.distance) if result.clearance is not None
+            else math.nan)
     if comparison is not None:
         msg.baseline = BaselineReport(
             available=comparison.available, message=comparison.message,

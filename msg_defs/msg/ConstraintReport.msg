@@ -7,3 +7,6 @@ float64 max_acceleration_ratio
 float64 max_position_ratio
 # Largest deviation of the trajectory from the given waypoint conditions.
 float64 max_boundary_error
+# Smallest distance between two checked bodies (robot links, obstacles) by the independent
+# clearance check [m]; NaN where collisions were not checked.
+float64 min_clearance_m

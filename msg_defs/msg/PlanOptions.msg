@@ -15,3 +15,11 @@ bool compute_duration_slope      # fill TrajectoryPlan.duration_slope (given dur
 uint32 warm_start_interior_control_points
 float64[] warm_start_spline_coordinates
 float64[] warm_start_sector_durations_s
+
+# Collision clearance (issue 7): every checked pair of the robot's collision model and the
+# problem's obstacles at least collision_margin_m apart. DEFAULT: the node's (off).
+uint8 COLLISIONS_DEFAULT=0
+uint8 COLLISIONS_ON=1
+uint8 COLLISIONS_OFF=2
+uint8 collisions
+float64 collision_margin_m      # [m]; 0: the default (0.02)

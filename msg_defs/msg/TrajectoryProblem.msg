@@ -22,3 +22,7 @@ float64 duration_max_s
 
 Payload payload
 PlanOptions options
+
+# Static obstacles in the world frame, avoided besides those of the robot's collision
+# model (the robot needs one) when collision clearance is on (PlanOptions.collisions).
+Obstacle[] obstacles
