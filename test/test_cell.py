@@ -348,3 +348,26 @@ def test_a_failed_further_pick_iteration_keeps_the_first_motion_and_reports_its_
         task.pick_time_s - (task.start_s + DEFAULT_PICK_FRACTION * task.duration_s))
     assert task.pick_offset_m == pytest.approx(expected)
     assert task.pick_offset_m > cell.pick_tolerance_m
+
+
+def test_the_robots_clearance_is_checked_along_the_timelines(cell, tmp_path):
+    s = scheduler(cell)
+    for a in _arrivals(cell):
+        s.add(a)
+    plan = s.replan(now=-10.0)
+    (clearance,) = plan.robot_clearance
+    assert clearance.robots == ('robot1', 'robot2')
+    assert plan.horizon[0] <= clearance.time <= plan.horizon[1]
+    assert 0.0 < clearance.distance < 2.0 and not plan.conflicts
+    # The same cell with robot 2 (its base, place and picking area) moved next to robot 1.
+    def crowd(data):
+        data['robots'][1].update(base={'position': [0.3, 0.7, 0.0], 'yaw': 0.0},
+                                 place=[0.3, 1.4, 0.3], picking_area=[1.0, 1.6])
+    near = _write_cell(tmp_path, crowd)
+    crowded = load_cell(near)
+    s = scheduler(crowded)
+    for a in _arrivals(crowded):
+        s.add(a)
+    plan = s.replan(now=-10.0)
+    (conflict,) = plan.conflicts
+    assert conflict.distance < conflict.margin

@@ -87,6 +87,8 @@ def test_every_object_is_scheduled_or_reported(flow):
             assert task.realized_energy > 0 and task.execution_time_s > 0
     assert sum(t.status != ScheduledTask.UNSCHEDULABLE for t in schedule.tasks) >= 2
     assert list(schedule.missing_sequences) == [] and list(schedule.duplicate_sequences) == []
+    # The two robots' timelines were checked against each other, and keep apart.
+    assert 0.0 < schedule.min_robot_clearance_m < 10.0 and list(schedule.conflicts) == []
 
 
 def test_timelines_are_continuous_and_within_every_limit(flow):

@@ -223,6 +223,8 @@ class SchedulerNode(Node):
         for name, timeline in zip(msg.robot_ids, msg.timelines):
             self.timeline_publishers[name].publish(timeline)
         self.schedule_publisher.publish(msg)
+        for conflict in msg.conflicts:
+            self.get_logger().error(f'robots too close: {conflict}')
         for dropped in result.unscheduled:
             self.get_logger().warning(f'object {dropped.arrival.object_id!r} '
                                       f'(sequence {dropped.arrival.sequence}) unschedulable: '
@@ -295,6 +297,11 @@ def schedule_to_msg(result: CellSchedule, cell, now_s: float) -> ScheduleMsg:
     msg.idle_energy = result.idle_energy
     msg.baseline_energy = result.baseline_energy
     msg.baseline_idle_energy = result.baseline_idle_energy
+    msg.min_robot_clearance_m = min((c.distance for c in result.robot_clearance),
+                                    default=math.inf)
+    msg.conflicts = [f'{c.robots[0]} {c.pair[0]} and {c.robots[1]} {c.pair[1]}: '
+                     f'{c.distance:.3f} m < margin {c.margin:.3f} m at {c.time:.2f} s'
+                     for c in result.conflicts]
     msg.missing_sequences = list(result.missing_sequences)
     msg.duplicate_sequences = list(result.duplicate_sequences)
     return msg

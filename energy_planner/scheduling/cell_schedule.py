@@ -23,7 +23,9 @@ Objects arrive on conveyor 1 (``cell.ObjectArrival``). On every re-plan, at cell
 4. Timelines: each robot holds its home pose until its first task, then runs its tasks
    and holds its place pose between them; idle energy is the holding energy
    (``evaluate.idle_energy``) of every interval without motion over the schedule's
-   horizon.
+   horizon. Every pair of robots with collision models is checked along the timelines
+   (``collision.min_distance_between``); a pair closer than the collision margin is a
+   conflict the schedule reports (``CellSchedule.conflicts``) — it is not resolved yet.
 
 The baseline (thesis Table 4.1, "Reflexxes"): every task through the same joint
 waypoints by the time-optimal jerk-limited trajectory (Ruckig), timed so that it picks
@@ -56,6 +58,7 @@ from energy_planner.scheduling.scheduler import (AssumptionError, RobotTask,
                                                  SchedulingProblem, schedule)
 from energy_planner.trajectory import evaluate
 from energy_planner.trajectory.baseline import time_optimal
+from energy_planner.trajectory.collision import min_distance_between
 from energy_planner.trajectory.objective import Objective
 from energy_planner.trajectory.optimizer import plan
 from energy_planner.trajectory.problem import Duration, TrajectoryProblem
@@ -216,6 +219,18 @@ class Timeline:
 
 
 @dataclass(frozen=True)
+class RobotClearance:
+    """How close two robots' timelines come: ``distance`` [m] at ``time`` [s, cell
+    clock] between their bodies ``pair``; ``margin`` the collision margin."""
+
+    robots: tuple[str, str]
+    distance: float
+    time: float
+    pair: tuple[str, str]
+    margin: float
+
+
+@dataclass(frozen=True)
 class CellSchedule:
     """The cell's plan after a re-plan.
 
@@ -230,6 +245,8 @@ class CellSchedule:
         idle_energy: Holding still between motions over the horizon.
         baseline_motion_energy, baseline_idle_energy: The time-optimal baseline's.
         missing_sequences, duplicate_sequences: Detected in the arrivals.
+        robot_clearance: Per pair of robots with collision models, the smallest distance
+            between them over the horizon and when (``RobotClearance``).
         optimal: False when the instance violated an assumption of the thesis (the
             schedule is feasible, optimal only under the assumptions); see ``message``.
         message: What happened, in words.
@@ -249,6 +266,12 @@ class CellSchedule:
     duplicate_sequences: tuple[int, ...]
     optimal: bool
     message: str
+    robot_clearance: tuple = ()
+
+    @property
+    def conflicts(self) -> tuple:
+        """The robot pairs that come closer than the collision margin."""
+        return tuple(c for c in self.robot_clearance if c.distance < c.margin)
 
     @property
     def total_energy(self) -> float:
@@ -493,7 +516,30 @@ class CellScheduler:
             idle_energy=idle, baseline_motion_energy=float(sum(b[2] for b in baseline)),
             baseline_idle_energy=baseline_idle,
             missing_sequences=tuple(sorted(self.missing)),
-            duplicate_sequences=tuple(self.duplicates), optimal=optimal, message=message)
+            duplicate_sequences=tuple(self.duplicates), optimal=optimal, message=message,
+            robot_clearance=self._clearance(timelines, horizon))
+
+    def _clearance(self, timelines, horizon) -> tuple:
+        """Every pair of robots with collision models, their timelines resampled on one
+        grid of the cell's sample period (positions interpolated linearly between the
+        timelines' samples; holds are constant): the smallest distance between them."""
+        robots = [(r, timelines[r.name]) for r in self.cell.robots
+                  if r.name in timelines and r.robot.collision is not None]
+        if len(robots) < 2:
+            return ()
+        grid = np.arange(horizon[0], horizon[1] + 0.5 * self.cell.sample_period_s,
+                         self.cell.sample_period_s)
+        resampled = [np.column_stack([np.interp(grid, tl.t, tl.q[:, j])
+                                      for j in range(tl.q.shape[1])]) for _, tl in robots]
+        out = []
+        for a in range(len(robots)):
+            for b in range(a + 1, len(robots)):
+                c = min_distance_between(robots[a][0].robot, resampled[a], robots[b][0].robot,
+                                         resampled[b])
+                out.append(RobotClearance((robots[a][0].name, robots[b][0].name), c.distance,
+                                          float(grid[c.sample]), c.pair,
+                                          self.cell.options.collision_margin_m))
+        return tuple(out)
 
     def _baseline(self, task: TaskPlan) -> tuple[float, float, float]:
         """(start, duration, energy) of the task done time-optimally (Ruckig) through
