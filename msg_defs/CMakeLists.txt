@@ -25,6 +25,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/Schedule.msg"
   "srv/PlanTrajectory.srv"
   "srv/GetCostModel.srv"
+  "srv/PlanBasePlacement.srv"
   "action/PlanTrajectory.action"
   "action/BuildCostModel.action"
   DEPENDENCIES builtin_interfaces geometry_msgs std_msgs trajectory_msgs action_msgs

@@ -28,6 +28,9 @@ from energy_planner.geometry import BOX, CYLINDER, Obstacle
 from energy_planner.robot import Payload, Robot
 from energy_planner.scheduling.cost_model import CostModel, CostSample, ModelForm
 from energy_planner.trajectory import evaluate, ik
+from energy_planner.trajectory.base_placement import (BasePlacementProblem,
+                                                      BasePlacementResult, PlacementOptions)
+from energy_planner.trajectory.base_placement import Motion as BaseMotion
 from energy_planner.trajectory.comparison import BaselineComparison
 from energy_planner.trajectory.objective import Objective
 from energy_planner.trajectory.problem import (Duration, SolverOptions, TaskSpaceWaypoint,
@@ -447,3 +450,65 @@ def cost_model_from_msg(msg: CostModelMsg) -> CostModel:
                     zip(msg.sample_times_s, msg.sample_costs, msg.sample_slopes))
     return CostModel(forms[msg.form], np.asarray(msg.coefficients, dtype=float), msg.t_min_s,
                      msg.t_opt_s, msg.t_max_s, samples, msg.max_relative_error)
+
+
+def base_placement_from_msg(msg, robots: Mapping[str, Robot],
+                            defaults: RequestDefaults) -> tuple[BasePlacementProblem, float]:
+    """A PlanBasePlacement request as a core problem and the output sample period.
+
+    Raises:
+        UnknownRobotError, InvalidRequestError, each naming the request field.
+    """
+    robot = robots.get(msg.robot_id)
+    if robot is None:
+        raise UnknownRobotError('robot_id', f'{msg.robot_id!r} is not loaded; loaded: '
+                                            f'{sorted(robots)}')
+    objective = OBJECTIVES.get(msg.objective)
+    if objective is None or objective is Objective.TIME:
+        raise InvalidRequestError('objective', f'must be an energy objective, got '
+                                               f'{msg.objective}')
+    p, o = msg.base_pose.position, msg.base_pose.orientation
+    start = ik.pose_from_position_quaternion([p.x, p.y, p.z], [o.x, o.y, o.z, o.w],
+                                             field='base_pose')
+    motions = []
+    for i, motion in enumerate(msg.motions):
+        with _prefixed(f'motions[{i}]'):
+            waypoints = [waypoint_from_msg(wp, robot, f'waypoints[{j}]')
+                         for j, wp in enumerate(motion.waypoints)]
+            for j, wp in enumerate(waypoints):
+                if not isinstance(wp, TaskSpaceWaypoint):
+                    raise InvalidRequestError(f'waypoints[{j}].space', 'must be TASK_SPACE '
+                                              '(tool poses fixed in the world)')
+            motions.append(BaseMotion(tuple(waypoints), duration_from_msg(motion),
+                                      payload_from_msg(motion.payload)))
+    free = tuple(msg.free) or PlacementOptions.free
+    if len(msg.lower) != len(msg.upper) or len(msg.lower) not in (0, len(free)):
+        raise InvalidRequestError('lower', f'lower and upper need one value per free '
+                                           f'coordinate ({len(free)}) or none')
+    with _prefixed('options'):
+        options, sample_period = _options_from_msg(msg.options, defaults)
+    placement = dataclasses.replace(
+        PlacementOptions(free=free, bounds={name: (lo, hi) for name, lo, hi
+                                            in zip(free, msg.lower, msg.upper)}),
+        **({'max_evaluations': int(msg.max_evaluations)} if msg.max_evaluations else {}),
+        **({'time_budget_s': float(msg.time_budget_s)} if msg.time_budget_s else {}))
+    problem = BasePlacementProblem(robot.with_base_pose(start), tuple(motions), objective,
+                                   options, placement)
+    return problem, sample_period
+
+
+def base_placement_to_msg(result: BasePlacementResult, response, sample_period_s: float):
+    """Fill a PlanBasePlacement response from a core result (not success, code, message)."""
+    position, quaternion = result.pose.translation, pin.Quaternion(result.pose.rotation)
+    response.base_pose.position.x, response.base_pose.position.y, \
+        response.base_pose.position.z = (float(v) for v in position)
+    response.base_pose.orientation.x, response.base_pose.orientation.y, \
+        response.base_pose.orientation.z, response.base_pose.orientation.w = \
+        (float(v) for v in (quaternion.x, quaternion.y, quaternion.z, quaternion.w))
+    response.start_coordinates = [float(v) for v in result.start_coordinates]
+    response.coordinates = [float(v) for v in result.coordinates]
+    response.start_cost, response.cost = float(result.start_cost), float(result.cost)
+    response.plans = [plan_to_msg(plan, sample_period_s, None) for plan in result.plans]
+    response.evaluations = int(result.evaluations)
+    response.solve_time_s = float(result.solve_time_s)
+    return response

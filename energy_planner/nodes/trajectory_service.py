@@ -6,6 +6,10 @@ side on a pool of solver threads (one per CPU), the others waiting; beyond
 ``max_pending_requests`` (planned or waiting) they are refused with BUSY at once instead
 of piling up. A callback never raises: every failure becomes a response
 with success = false, an error code and a message naming the field.
+
+Serves ``plan_base_placement`` (PlanBasePlacement.srv): the base pose that minimizes the
+energy of motions fixed in the world (``trajectory.base_placement``, thesis 3.5.3), on the
+same solver threads and under the same ``max_pending_requests``.
 """
 from __future__ import annotations
 
@@ -18,7 +22,7 @@ from concurrent.futures import ThreadPoolExecutor
 import numpy as np
 from energy_planner_msgs.action import PlanTrajectory as PlanTrajectoryAction
 from energy_planner_msgs.msg import ErrorCode, TrajectoryPlan
-from energy_planner_msgs.srv import PlanTrajectory
+from energy_planner_msgs.srv import PlanBasePlacement, PlanTrajectory
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.action import ActionServer, CancelResponse, GoalResponse
 from rclpy.callback_groups import ReentrantCallbackGroup
@@ -28,6 +32,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from energy_planner.errors import EnergyPlannerError
 from energy_planner.nodes import conversions, runtime
 from energy_planner.trajectory import comparison, sensitivity
+from energy_planner.trajectory.base_placement import place_base
 from energy_planner.trajectory.optimizer import plan
 from energy_planner.trajectory.problem import SolverOptions
 
@@ -94,7 +99,10 @@ class TrajectoryServiceNode(Node):
             cancel_callback=lambda goal: CancelResponse.ACCEPT, callback_group=group,
             goal_service_qos_profile=REQUEST_QUEUE, result_service_qos_profile=REQUEST_QUEUE,
             cancel_service_qos_profile=REQUEST_QUEUE)
-        self.get_logger().info(f'serving plan_trajectory for robots {sorted(self.robots)}')
+        self.create_service(PlanBasePlacement, 'plan_base_placement', self._on_base_placement,
+                            qos_profile=REQUEST_QUEUE, callback_group=group)
+        self.get_logger().info(f'serving plan_trajectory and plan_base_placement for robots '
+                               f'{sorted(self.robots)}')
 
     def destroy_node(self):
         self._action.destroy()
@@ -155,6 +163,52 @@ class TrajectoryServiceNode(Node):
         except Exception as error:  # a bug must not take the node down
             self.get_logger().error(f'plan_trajectory failed: {error!r}')
             return False, ErrorCode.INTERNAL, f'internal error: {error!r}', TrajectoryPlan()
+
+    def place(self, request, response):
+        """A PlanBasePlacement response (``base_placement.place_base``); never raises."""
+        try:
+            problem, sample_period = conversions.base_placement_from_msg(
+                request, self.robots, self.defaults)
+            result = place_base(problem)
+            conversions.base_placement_to_msg(result, response, sample_period)
+            code = conversions.STATUS_CODES[result.status]
+            message = result.message if result.success else \
+                f'{result.status.value}: {result.message}'
+            response.success, response.message = result.success, message
+        except EnergyPlannerError as error:
+            code, response.success, response.message = \
+                conversions.error_code(error), False, str(error)
+        except Exception as error:  # a bug must not take the node down
+            self.get_logger().error(f'plan_base_placement failed: {error!r}')
+            code, response.success = ErrorCode.INTERNAL, False
+            response.message = f'internal error: {error!r}'
+        response.error_code = ErrorCode(value=code)
+        return response
+
+    async def _on_base_placement(self, request, response):
+        with self._lock:
+            if self._pending >= self.max_pending:
+                response.success, response.error_code = False, ErrorCode(value=ErrorCode.BUSY)
+                response.message = (f'{self._pending} requests pending '
+                                    f'(max_pending_requests); retry later')
+                return response
+            self._pending += 1
+        try:
+            response = await runtime.in_thread(self, self.place, request, response,
+                                               start=self._solvers.submit)
+        except Exception as error:  # e.g. the solver threads shut down with the node
+            response.success, response.error_code = False, ErrorCode(value=ErrorCode.INTERNAL)
+            response.message = f'internal error: {error!r}'
+        finally:
+            with self._lock:
+                self._pending -= 1
+        if response.success:
+            self.get_logger().info(f'base placement: cost {response.start_cost:.6g} -> '
+                                   f'{response.cost:.6g} in {response.solve_time_s:.1f} s')
+        else:
+            self.get_logger().warning(f'base placement: error {response.error_code.value}: '
+                                      f'{response.message}')
+        return response
 
     def _log(self, kind, success, code, message, plan_msg):
         if success:
