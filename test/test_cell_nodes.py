@@ -128,14 +128,16 @@ def test_a_burst_of_a_thousand_arrivals_loses_none(tmp_path):
     UNSCHEDULABLE with its reason: they are all past both picking areas, which keeps the
     test free of optimizations), no sequence reported missing or duplicated."""
     def scheduler(context):
-        return SchedulerNode(context=context, parameter_overrides=[
+        # In a namespace of its own: the module's other scheduler may still be running.
+        return SchedulerNode(context=context, namespace='/burst', parameter_overrides=[
             Parameter('cell', value=str(SMALL_CELL)), Parameter('batch_window_s', value=1.0),
             Parameter('journal_path', value=str(tmp_path / 'journal.jsonl'))])
 
     with ros_session(scheduler) as (executor, client, _):
         latest = []
-        client.create_subscription(Schedule, 'schedule', latest.append, qos.LATEST)
-        arrivals = client.create_publisher(ObjectArrival, 'object_arrivals', qos.ARRIVALS)
+        client.create_subscription(Schedule, '/burst/schedule', latest.append, qos.LATEST)
+        arrivals = client.create_publisher(ObjectArrival, '/burst/object_arrivals',
+                                           qos.ARRIVALS)
         spin = threading.Thread(target=executor.spin, daemon=True)
         spin.start()
         deadline = time.monotonic() + 10
