@@ -512,3 +512,18 @@ def base_placement_to_msg(result: BasePlacementResult, response, sample_period_s
     response.evaluations = int(result.evaluations)
     response.solve_time_s = float(result.solve_time_s)
     return response
+
+
+def plan_warm_start(plan: TrajectoryPlan) -> tuple:
+    """What a neighbouring request needs to start from ``plan``: (k, spline coordinates,
+    sector durations), for ``set_warm_start``."""
+    return (plan.interior_control_points, list(plan.spline_coordinates),
+            list(plan.sector_durations_s))
+
+
+def set_warm_start(options: PlanOptionsMsg, warm_start: tuple | None) -> None:
+    """Let a request start from an earlier plan's ``plan_warm_start`` (None: no warm
+    start)."""
+    if warm_start is not None:
+        (options.warm_start_interior_control_points, options.warm_start_spline_coordinates,
+         options.warm_start_sector_durations_s) = warm_start

@@ -161,19 +161,14 @@ class RosSolver:
         # A build uses the cost, slope and spline of a solve, not its samples: two of them
         # (also for a long T4, which would exceed the output-sample limit at the default).
         msg.options.sample_period_s = ONE_SAMPLE_PERIOD_S
-        if warm is not None and warm.warm_start is not None:
-            k, coordinates, durations = warm.warm_start
-            msg.options.warm_start_interior_control_points = k
-            msg.options.warm_start_spline_coordinates = coordinates
-            msg.options.warm_start_sector_durations_s = durations
+        conversions.set_warm_start(msg.options, None if warm is None else warm.warm_start)
         return msg
 
     def _solve(self, msg, what) -> Solve:
         plan = self.pool.solve(msg, what, self.cancel).plan
         return Solve(plan.duration_s, plan.cost, plan.duration_slope,
                      tuple(plan.sector_durations_s),
-                     (plan.interior_control_points, list(plan.spline_coordinates),
-                      list(plan.sector_durations_s)))
+                     conversions.plan_warm_start(plan))
 
     def minimum_time(self, problem):
         return self._solve(self._request(ProblemMsg.TIME, ProblemMsg.DURATION_FREE),

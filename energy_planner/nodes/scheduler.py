@@ -88,11 +88,7 @@ class RosPlanner:
         msg = conversions.problem_to_msg(problem)
         msg.options.sample_period_s = self.sample_period_s
         msg.options.skip_baseline = True
-        if warm is not None and warm.warm_start is not None:
-            k, coordinates, durations = warm.warm_start
-            msg.options.warm_start_interior_control_points = k
-            msg.options.warm_start_spline_coordinates = coordinates
-            msg.options.warm_start_sector_durations_s = durations
+        conversions.set_warm_start(msg.options, None if warm is None else warm.warm_start)
         what = 'minimum time' if problem.duration.value is None else \
             f'T = {problem.duration.value:.4g} s'
         try:
@@ -101,8 +97,7 @@ class RosPlanner:
             raise PlanningFailed(str(error)) from None
         samples, tau = conversions.samples_from_joint_trajectory(plan.trajectory)
         return Motion(samples, tau, plan.cost, list(plan.waypoint_times_s),
-                      (plan.interior_control_points, list(plan.spline_coordinates),
-                       list(plan.sector_durations_s)))
+                      conversions.plan_warm_start(plan))
 
 
 class SchedulerNode(Node):
