@@ -650,12 +650,16 @@ class TrajectoryOptimizer:
         bounds on free durations become rows of their own."""
         layout = self.layout
         scale = max(abs(self.evaluate(x0).cost), 1e-9)
-        if self.problem.objective is Objective.TIME:
-            transform = np.eye(len(x0))       # a linear objective has no curvature to match
-        else:
+        transform = np.eye(len(x0))     # a linear objective has no curvature to match
+        if self.problem.objective is not Objective.TIME:
             hessian = self.gauss_newton_hessian(x0) / scale
             hessian += (1e-9 * np.trace(hessian) / len(x0) + 1e-12) * np.eye(len(x0))
-            transform = np.linalg.inv(np.linalg.cholesky(hessian)).T
+            try:
+                transform = np.linalg.inv(np.linalg.cholesky(hessian)).T
+            except np.linalg.LinAlgError:
+                # Not positive definite in floating point (far from any solution, e.g. a
+                # warm start with extreme durations): solve without preconditioning.
+                log.debug('Gauss-Newton Hessian not positive definite; unpreconditioned')
         mask = self._working_mask()
         durations = [i for i in layout.duration if i is not None]
         bound_rows = np.vstack([-transform[durations], transform[durations]])
