@@ -655,8 +655,12 @@ class TrajectoryOptimizer:
             hessian = self.gauss_newton_hessian(x0) / scale
             hessian += (1e-9 * np.trace(hessian) / len(x0) + 1e-12) * np.eye(len(x0))
             try:
-                transform = np.linalg.inv(np.linalg.cholesky(hessian)).T
+                factor = np.linalg.inv(np.linalg.cholesky(hessian)).T
             except np.linalg.LinAlgError:
+                factor = None
+            if factor is not None and np.all(np.isfinite(factor)):
+                transform = factor
+            else:
                 # Not positive definite in floating point (far from any solution, e.g. a
                 # warm start with extreme durations): solve without preconditioning.
                 log.debug('Gauss-Newton Hessian not positive definite; unpreconditioned')
