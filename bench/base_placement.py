@@ -162,11 +162,8 @@ def markdown(data: dict) -> str:
             + f'; largest relative difference {g["relative_error"]:.2e}. The partial '
             f'derivatives at a fixed decision vector are checked against central '
             f'differences in `test/test_base_placement.py` (relative 1e-6).', '',
-            f'![base placement]({PLOT_NAME})', '', '### Targets', '']
-    out += [f'- **{"PASS" if t["passed"] else "FAIL"}** {t["name"]}: {t["detail"]}'
-            for t in data['targets']]
-    passed = sum(t['passed'] for t in data['targets'])
-    out += ['', f'{passed} of {len(data["targets"])} targets pass.', '']
+            f'![base placement]({PLOT_NAME})', '']
+    out += common.targets_markdown(data['targets'])
     return '\n'.join(out)
 
 

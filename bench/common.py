@@ -186,3 +186,12 @@ def jsonable(value):
 def write_json(path: Path, data: dict) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(json.dumps(jsonable(data), indent=2, allow_nan=False) + '\n')
+
+
+def targets_markdown(targets) -> list[str]:
+    """The '### Targets' block of a section: one PASS/FAIL line per target and a count."""
+    lines = ['### Targets', '']
+    lines += [f'- **{"PASS" if t["passed"] else "FAIL"}** {t["name"]}: {t["detail"]}'
+              for t in targets]
+    passed = sum(t['passed'] for t in targets)
+    return lines + ['', f'{passed} of {len(targets)} targets pass.', '']

@@ -1157,11 +1157,7 @@ def markdown(data: dict) -> str:
 
     out += _throughput_markdown(data['throughput'])
 
-    out += ['### Targets', '']
-    out += [f'- **{"PASS" if t["passed"] else "FAIL"}** {t["name"]}: {t["detail"]}'
-            for t in data['targets']]
-    passed = sum(t['passed'] for t in data['targets'])
-    out += ['', f'{passed} of {len(data["targets"])} targets pass.', '']
+    out += common.targets_markdown(data['targets'])
     return '\n'.join(out)
 
 

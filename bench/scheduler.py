@@ -295,11 +295,7 @@ def markdown(data: dict) -> str:
             for n in sorted({r['robots'] for r in data['limits']})]
     out += [common.table(('robots', *(f'max N_t, {m} tasks' for m in tasks)), rows), '']
 
-    out += ['### Targets', '']
-    out += [f'- **{"PASS" if t["passed"] else "FAIL"}** {t["name"]}: {t["detail"]}'
-            for t in data['targets']]
-    passed = sum(t['passed'] for t in data['targets'])
-    out += ['', f'{passed} of {len(data["targets"])} targets pass.', '']
+    out += common.targets_markdown(data['targets'])
     return '\n'.join(out)
 
 

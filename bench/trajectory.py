@@ -576,11 +576,7 @@ def markdown(data: dict) -> str:
     out += [common.table(('k', 'status', f'cost [{unit}]', 'solve median [ms]', 'iterations',
                           'limit ratios τ / q̇ / q̈ / q'), rows), '']
 
-    out += ['### Targets', '']
-    out += [f'- **{"PASS" if t["passed"] else "FAIL"}** {t["name"]}: {t["detail"]}'
-            for t in data['targets']]
-    passed = sum(t['passed'] for t in data['targets'])
-    out += ['', f'{passed} of {len(data["targets"])} targets pass.', '']
+    out += common.targets_markdown(data['targets'])
     return '\n'.join(out)
 
 
