@@ -19,7 +19,6 @@ import threading
 import time
 from concurrent.futures import ThreadPoolExecutor
 
-import numpy as np
 from energy_planner_msgs.action import PlanTrajectory as PlanTrajectoryAction
 from energy_planner_msgs.msg import ErrorCode, TrajectoryPlan
 from energy_planner_msgs.srv import PlanBasePlacement, PlanTrajectory
@@ -136,16 +135,8 @@ class TrajectoryServiceNode(Node):
             if cancel is not None and cancel():     # canceled while it waited
                 return False, ErrorCode.CANCELED, 'canceled', TrajectoryPlan()
             request = conversions.plan_request_from_msg(problem_msg, self.robots, self.defaults)
-            try:
-                result = plan(request.problem, initial=request.initial, feedback=feedback,
-                              cancel=cancel)
-            except np.linalg.LinAlgError as error:
-                if request.initial is None:
-                    raise
-                # The preconditioner's Cholesky factorization fails at a warm start far
-                # from any solution: plan as without one.
-                self.get_logger().warning(f'warm start unusable ({error}); planning without')
-                result = plan(request.problem, feedback=feedback, cancel=cancel)
+            result = plan(request.problem, initial=request.initial, feedback=feedback,
+                          cancel=cancel)
             if result.trajectory is not None:    # a free duration's samples
                 conversions.check_output_samples(result.duration, request.sample_period_s)
             report = comparison.compare(request.problem, result) \
