@@ -20,6 +20,10 @@ class EnergyPlannerError(Exception):
         self.reason = reason
         super().__init__(f'{field}: {reason}' if field else reason)
 
+    def __reduce__(self):
+        # Pickled with its own arguments (it crosses process boundaries).
+        return type(self), (self.field, self.reason)
+
 
 class ConfigError(EnergyPlannerError):
     """A robot or cell configuration file is missing, malformed or inconsistent.

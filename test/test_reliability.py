@@ -64,6 +64,7 @@ from energy_planner.nodes.trajectory_service import REQUEST_QUEUE, TrajectorySer
 from energy_planner.resources import robot_config
 from energy_planner.robot import load_robot
 from energy_planner.scheduling.cache import TABLE, CostModelCache
+from energy_planner.trajectory.solver_process import CANCEL_GRACE_S, hard_stop_s
 from rostools import ros_session
 
 LONG = os.environ.get('ENERGY_PLANNER_LONG_TESTS') == '1'
@@ -1174,30 +1175,32 @@ def test_a_burst_beyond_max_pending_is_answered_in_full_and_the_excess_gets_busy
                     'after the burst').success
 
 
-# Over the budget an answer may come: the optimizer checks the budget at each evaluation,
-# and its set-up, one evaluation and the dense limit check of a 20-waypoint problem take
-# about 0.2 s each here (docs/RELIABILITY.md has the measured overruns).
+# Beyond hard_stop_s(budget) the solver pool ends the plan (trajectory.solver_process);
+# passing the answer back and a loaded machine take the rest.
 BUDGET_OVERRUN_S = 1.0
 
 
-@pytest.mark.parametrize('waypoints, k, quadrature', [(2, 24, 120)])
+@pytest.mark.parametrize('waypoints, k, quadrature', [(2, 24, 120), (8, 5, 30), (20, 3, 8),
+                                                      (2, 64, 200)])
 def test_the_time_budget_holds(planner, waypoints, k, quadrature):
-    """(Not for 8 or 20 waypoints: there the answer came seconds late on a loaded
-    machine; docs/RELIABILITY.md, open issues.)"""
+    """Also where one solver iteration, or the set-up, takes longer than the budget (the
+    last two cases: in process they answered seconds late)."""
+    budget = 0.5
     msg = TrajectoryProblem(robot_id='ur10', objective=TrajectoryProblem.ENERGY_LOSS,
                             duration_mode=TrajectoryProblem.DURATION_FREE,
                             waypoints=[joint_wp(A if i % 2 == 0 else B)
                                        for i in range(waypoints)])
     msg.options.interior_control_points, msg.options.quadrature_points = k, quadrature
-    msg.options.time_budget_s = 0.5
+    msg.options.time_budget_s = budget
     msg.options.skip_baseline = True
     started = time.monotonic()
     response = plan_service(planner, msg)
     elapsed = time.monotonic() - started
     assert response.success or response.error_code.value == TIMEOUT, response.message
+    bound = hard_stop_s(budget) + BUDGET_OVERRUN_S
     if response.success:
-        assert response.plan.solve_time_s <= 0.5 + BUDGET_OVERRUN_S
-    assert elapsed <= 0.5 + BUDGET_OVERRUN_S, f'{elapsed:.2f} s for a budget of 0.5 s'
+        assert response.plan.solve_time_s <= bound
+    assert elapsed <= bound, f'{elapsed:.2f} s for a budget of {budget} s'
 
 
 # --- 2. configuration files at start-up --------------------------------------------------
@@ -1540,27 +1543,31 @@ def test_a_worker_killed_mid_build_is_replaced_and_nothing_corrupt_is_cached(tmp
         assert not entries
 
 
-def _slow_problem():
+def _slow_problem(k=24, quadrature=120):
     msg = TrajectoryProblem(robot_id='ur10', objective=TrajectoryProblem.ENERGY_LOSS,
                             duration_mode=TrajectoryProblem.DURATION_FREE,
                             waypoints=[joint_wp(A), joint_wp(B)])
-    msg.options.interior_control_points, msg.options.quadrature_points = 24, 120
+    msg.options.interior_control_points, msg.options.quadrature_points = k, quadrature
     msg.options.time_budget_s = 30.0
     msg.options.skip_baseline = True
     return msg
 
 
-CANCEL_BOUND_S = 2.0
+# The solver pool's grace after a cancel, then passing the answer back on a loaded machine.
+CANCEL_BOUND_S = CANCEL_GRACE_S + 1.5
 
 
-def test_cancel_mid_solve_stops_it_promptly_and_the_node_stays_healthy(planner):
+# k = 64: one solver iteration takes about 3 s, longer than the bound.
+@pytest.mark.parametrize('k, quadrature', [(24, 120), (64, 200)])
+
+def test_cancel_mid_solve_stops_it_promptly_and_the_node_stays_healthy(planner, k, quadrature):
     executor, _, action, node = planner
     rng = random.Random(5)
     latencies = []
     for _ in range(20 if LONG else 2):
         feedback = []
-        sent = action.send_goal_async(PlanTrajectoryAction.Goal(problem=_slow_problem()),
-                                      feedback_callback=feedback.append)
+        goal = PlanTrajectoryAction.Goal(problem=_slow_problem(k, quadrature))
+        sent = action.send_goal_async(goal, feedback_callback=feedback.append)
         handle = wait(executor, sent, 20, 'goal')
         deadline = time.monotonic() + 20
         while not feedback and time.monotonic() < deadline:

@@ -2,7 +2,10 @@
 
 Serves ``plan_trajectory`` both as a service (PlanTrajectory.srv, quick answers) and as an
 action (PlanTrajectory.action: feedback per iteration, cancelable). Requests run side by
-side on a pool of solver threads (one per CPU), the others waiting; beyond
+side on a pool of solver threads (one per CPU), each planning in a solver process of its
+own (``solver_process.SolverPool``: an answer comes within a bound of the request's
+budget, or of its cancel, however long one solver iteration takes), the others waiting;
+beyond
 ``max_pending_requests`` (planned or waiting) they are refused with BUSY at once instead
 of piling up. A callback never raises: every failure becomes a response
 with success = false, an error code and a message naming the field.
@@ -32,8 +35,8 @@ from energy_planner.errors import EnergyPlannerError
 from energy_planner.nodes import conversions, runtime
 from energy_planner.trajectory import comparison, sensitivity
 from energy_planner.trajectory.base_placement import place_base
-from energy_planner.trajectory.optimizer import plan
 from energy_planner.trajectory.problem import SolverOptions
+from energy_planner.trajectory.solver_process import SolverPool
 
 FEEDBACK_PERIOD_S = 0.1
 # Requests the middleware holds until the executor takes them. rclpy's default (10)
@@ -88,6 +91,7 @@ class TrajectoryServiceNode(Node):
         self._pending = 0
         self._lock = threading.Lock()
         self._solvers = ThreadPoolExecutor(SOLVER_THREADS, thread_name_prefix='plan')
+        self._processes = SolverPool(SOLVER_THREADS)
 
         group = ReentrantCallbackGroup()
         self.create_service(PlanTrajectory, 'plan_trajectory', self._on_service,
@@ -106,6 +110,7 @@ class TrajectoryServiceNode(Node):
     def destroy_node(self):
         self._action.destroy()
         self._solvers.shutdown(wait=False, cancel_futures=True)
+        self._processes.close()
         return super().destroy_node()
 
     # --- requests ------------------------------------------------------------------------
@@ -135,8 +140,8 @@ class TrajectoryServiceNode(Node):
             if cancel is not None and cancel():     # canceled while it waited
                 return False, ErrorCode.CANCELED, 'canceled', TrajectoryPlan()
             request = conversions.plan_request_from_msg(problem_msg, self.robots, self.defaults)
-            result = plan(request.problem, initial=request.initial, feedback=feedback,
-                          cancel=cancel)
+            result = self._processes.plan(request.problem, initial=request.initial,
+                                          feedback=feedback, cancel=cancel)
             if result.trajectory is not None:    # a free duration's samples
                 conversions.check_output_samples(result.duration, request.sample_period_s)
             report = comparison.compare(request.problem, result) \

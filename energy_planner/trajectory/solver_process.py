@@ -1,0 +1,228 @@
+"""Plans in child processes, so that an answer comes within a bound of its time budget.
+
+``optimizer.plan`` checks its budget and the cancel flag at every objective evaluation,
+but one SLSQP iteration (its QP subproblem, O(n²m) for n variables and m rows) cannot be
+interrupted: on a 2-waypoint problem with k = 64 and 200 Gauss points one iteration takes
+about 3 s, on 20 waypoints the set-up alone 0.5 s. A ``SolverPool`` runs each plan in a
+long-lived child process and stops the child when the plan has not answered
+
+    budget + max(HARD_STOP_GRACE_S, HARD_STOP_GRACE_FRACTION · budget)
+
+after it was handed over, or CANCEL_GRACE_S after a cancel; the plan then ends TIMEOUT or
+CANCELED without a trajectory, and a fresh child takes the next plan. A plan that answers
+in time is exactly ``optimizer.plan``'s result. A child that dies (a crash in a native
+library) raises ``SolverProcessDied`` in the caller and takes only its own process down.
+
+Children come from a forkserver that has imported the optimizer once (a fork of it costs
+milliseconds; a fork of the multi-threaded ROS process would not be safe), and receive
+each problem pickled (a UR10 problem is about 20 kB).
+"""
+from __future__ import annotations
+
+import math
+import multiprocessing
+import queue
+import signal
+import threading
+import time
+from typing import Callable
+
+from energy_planner.trajectory.optimizer import Progress, plan
+from energy_planner.trajectory.problem import TrajectoryProblem
+from energy_planner.trajectory.result import PlanResult, Status
+
+HARD_STOP_GRACE_S = 0.5
+HARD_STOP_GRACE_FRACTION = 0.1
+CANCEL_GRACE_S = 0.5
+# How often the parent looks at the child, and the least time between two progress
+# reports the child sends [s].
+POLL_S = 0.02
+PROGRESS_PERIOD_S = 0.05
+
+_CONTEXT = multiprocessing.get_context('forkserver')
+_CONTEXT.set_forkserver_preload([__name__])
+
+
+class SolverProcessDied(RuntimeError):
+    """The child process of a plan ended without an answer."""
+
+
+def hard_stop_s(budget_s: float) -> float:
+    """Seconds after the hand-over at which a plan with budget ``budget_s`` is stopped."""
+    return budget_s + max(HARD_STOP_GRACE_S, HARD_STOP_GRACE_FRACTION * budget_s)
+
+
+def _serve(conn, canceled) -> None:
+    """The child: plan every problem it receives until the parent goes away (an interrupt
+    of the terminal is the parent's to handle)."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    while True:
+        try:
+            problem, initial = conn.recv()
+        except (EOFError, OSError):
+            return
+        last = [-math.inf]
+
+        def feedback(progress: Progress):
+            now = time.monotonic()
+            if now - last[0] >= PROGRESS_PERIOD_S:
+                last[0] = now
+                conn.send(('progress', progress))
+
+        try:
+            reply = ('result', plan(problem, initial=initial, feedback=feedback,
+                                    cancel=canceled.is_set))
+        except Exception as error:      # re-raised in the caller
+            reply = ('error', error)
+        try:
+            conn.send(reply)
+        except OSError:                 # the parent is gone
+            return
+        except Exception as error:      # an exception that does not pickle
+            conn.send(('error', RuntimeError(repr(reply[1]) + f' ({error!r})')))
+
+
+class SolverProcess:
+    """One child process and its pipe; runs one plan at a time."""
+
+    def __init__(self):
+        self._conn, child = _CONTEXT.Pipe()
+        self._canceled = _CONTEXT.Event()
+        self._process = _CONTEXT.Process(target=_serve, args=(child, self._canceled),
+                                         name='energy_planner-solver', daemon=True)
+        self._process.start()
+        child.close()
+        self.last_progress: Progress | None = None
+
+    @property
+    def pid(self) -> int:
+        return self._process.pid
+
+    @property
+    def alive(self) -> bool:
+        return self._process.is_alive()
+
+    def stop(self) -> None:
+        self._process.kill()
+        self._process.join()
+        self._conn.close()
+
+    def _died(self) -> SolverProcessDied:
+        self._process.join()
+        return SolverProcessDied(f'the solver process ended without an answer (exit code '
+                                 f'{self._process.exitcode})')
+
+    def plan(self, problem: TrajectoryProblem, *, initial=None,
+             feedback: Callable[[Progress], None] | None = None,
+             cancel: Callable[[], bool] | None = None) -> PlanResult | None:
+        """``optimizer.plan`` in the child; None when it had to be stopped (the process
+        is then gone). Raises what plan raised, or SolverProcessDied."""
+        self._canceled.clear()
+        self.last_progress = None
+        started = time.monotonic()
+        self._conn.send((problem, initial))
+        stop_at = started + hard_stop_s(problem.options.time_budget_s)
+        while True:
+            if self._conn.poll(POLL_S):
+                try:
+                    kind, payload = self._conn.recv()
+                except (EOFError, OSError):
+                    kind, payload = 'died', None
+                if kind == 'progress':
+                    self.last_progress = payload
+                    if feedback is not None:
+                        feedback(payload)
+                    continue
+                if kind == 'result':
+                    return payload
+                if kind == 'error':
+                    raise payload
+                raise self._died()
+            if not self._process.is_alive() and not self._conn.poll():
+                raise self._died()
+            now = time.monotonic()
+            if cancel is not None and not self._canceled.is_set() and cancel():
+                self._canceled.set()
+                stop_at = min(stop_at, now + CANCEL_GRACE_S)
+            if now >= stop_at:
+                self.stop()
+                return None
+
+
+class SolverPool:
+    """``size`` solver processes for as many threads planning at once.
+
+    ``plan`` blocks while every process is busy. A process that had to be stopped or
+    died is replaced at once. After ``close`` every plan raises RuntimeError.
+    """
+
+    def __init__(self, size: int):
+        if size < 1:
+            raise ValueError('a solver pool needs at least one process')
+        self._idle: queue.Queue[SolverProcess | None] = queue.Queue()
+        self._all: list[SolverProcess] = []
+        self._lock = threading.Lock()
+        self._closed = False
+        for _ in range(size):
+            self._add()
+
+    def _add(self) -> None:
+        process = SolverProcess()
+        self._all.append(process)
+        self._idle.put(process)
+
+    def _give_back(self, process: SolverProcess) -> None:
+        with self._lock:
+            if self._closed:
+                return
+            if process.alive:
+                self._idle.put(process)
+            else:
+                self._all.remove(process)
+                self._add()
+
+    def plan(self, problem: TrajectoryProblem, *, initial=None,
+             feedback: Callable[[Progress], None] | None = None,
+             cancel: Callable[[], bool] | None = None) -> PlanResult:
+        """``optimizer.plan``, answered within ``hard_stop_s`` of the budget (or
+        CANCEL_GRACE_S of a cancel) plus the time to pass the result back."""
+        process = self._idle.get()
+        if process is None:
+            self._idle.put(None)            # for the next waiting thread
+            raise RuntimeError('the solver pool is closed')
+        started = time.monotonic()
+        try:
+            result = process.plan(problem, initial=initial, feedback=feedback, cancel=cancel)
+        except SolverProcessDied:
+            process.stop()
+            raise
+        finally:
+            self._give_back(process)
+        if result is not None:
+            return result
+        budget = problem.options.time_budget_s
+        last = process.last_progress
+        elapsed = time.monotonic() - started
+        canceled = cancel is not None and cancel()
+        if canceled:
+            status, message = Status.CANCELED, (f'canceled; the solver did not stop within '
+                                                f'{CANCEL_GRACE_S:g} s and was ended')
+        else:
+            status, message = Status.TIMEOUT, (
+                f'no answer within {hard_stop_s(budget) - budget:.3g} s after the time budget '
+                f'of {budget:g} s (one solver iteration of this problem takes longer); the '
+                f'solve was ended without a feasible point')
+        return PlanResult(status=status, message=message, trajectory=None, cost=math.nan,
+                          objective=problem.objective, solve_time_s=elapsed,
+                          iterations=last.iteration if last is not None else 0,
+                          termination='stopped by the solver pool', limits=None,
+                          boundary_error=math.nan, robot=problem.robot)
+
+    def close(self) -> None:
+        """Stop every process; a plan running meanwhile raises."""
+        with self._lock:
+            self._closed = True
+            for process in self._all:
+                process.stop()
+            self._all.clear()
+        self._idle.put(None)

@@ -1,0 +1,108 @@
+"""SolverPool: plans in child processes answer like optimizer.plan, and within a bound of
+their budget or their cancel even when one solver iteration takes longer."""
+import os
+import signal
+import threading
+import time
+
+import numpy as np
+import pytest
+
+from energy_planner.errors import InvalidRequestError
+from energy_planner.trajectory.objective import Objective
+from energy_planner.trajectory.optimizer import plan
+from energy_planner.trajectory.problem import Duration, SolverOptions, TrajectoryProblem, Waypoint
+from energy_planner.trajectory.result import Status
+from energy_planner.trajectory.solver_process import (CANCEL_GRACE_S, SolverPool,
+                                                      SolverProcessDied, hard_stop_s)
+
+A = np.array([0.0, -1.2, 1.0, -1.4, -1.57, 0.0])
+B = np.array([1.2, -0.9, 0.6, -1.2, -1.57, 0.8])
+# Passing the result back, and a loaded machine.
+SLACK_S = 1.5
+
+
+def rest(q):
+    return Waypoint(position=q, velocity=np.zeros(6), acceleration=np.zeros(6))
+
+
+def small(ur10, budget_s=10.0):
+    return TrajectoryProblem(ur10, (rest(A), rest(B)), Objective.EFFORT, Duration.given(2.0),
+                             SolverOptions(interior_control_points=3, quadrature_points=10,
+                                           time_budget_s=budget_s))
+
+
+def slow(ur10, budget_s):
+    """One SLSQP iteration of this problem takes seconds (385 variables)."""
+    return TrajectoryProblem(ur10, (rest(A), rest(B)), Objective.ENERGY_LOSS, Duration.free(),
+                             SolverOptions(interior_control_points=64, quadrature_points=200,
+                                           time_budget_s=budget_s))
+
+
+@pytest.fixture(scope='module')
+def pool():
+    pool = SolverPool(1)
+    yield pool
+    pool.close()
+
+
+def test_a_plan_in_the_pool_is_the_plan_in_process(pool, ur10):
+    problem = small(ur10)
+    here, there = plan(problem), pool.plan(problem)
+    assert there.status is Status.SUCCESS
+    assert there.cost == pytest.approx(here.cost, rel=1e-12)
+    assert np.array_equal(there.decision, here.decision)
+    assert there.iterations == here.iterations
+
+
+def test_feedback_comes_from_the_child(pool, ur10):
+    seen = []
+    result = pool.plan(small(ur10), feedback=seen.append)
+    assert seen and seen[0].iteration == 1
+    assert result.success and result.iterations >= seen[-1].iteration
+
+
+def test_a_plan_whose_iteration_outlasts_its_budget_is_stopped_in_time(pool, ur10):
+    budget = 0.3
+    started = time.monotonic()
+    result = pool.plan(slow(ur10, budget))
+    elapsed = time.monotonic() - started
+    assert elapsed <= hard_stop_s(budget) + SLACK_S
+    # In process the same plan answers only after its first few-second iteration.
+    assert result.status in (Status.TIMEOUT, Status.SUCCESS)
+    if result.status is Status.TIMEOUT:
+        assert 'time budget' in result.message and result.trajectory is None
+    assert pool.plan(small(ur10)).success        # a fresh child took over
+
+
+def test_a_cancel_stops_a_plan_within_the_grace(pool, ur10):
+    sent = threading.Event()
+    timer = threading.Timer(0.5, sent.set)
+    timer.start()
+    started = time.monotonic()
+    result = pool.plan(slow(ur10, 60.0), cancel=sent.is_set)
+    elapsed = time.monotonic() - started
+    assert result.status is Status.CANCELED
+    assert elapsed <= 0.5 + CANCEL_GRACE_S + SLACK_S
+    assert pool.plan(small(ur10)).success
+
+
+def test_a_child_that_dies_is_an_error_and_is_replaced(pool, ur10):
+    process = pool._idle.queue[0]
+    threading.Timer(0.5, os.kill, (process.pid, signal.SIGKILL)).start()
+    with pytest.raises(SolverProcessDied, match='exit code'):
+        pool.plan(slow(ur10, 60.0))
+    assert pool.plan(small(ur10)).success
+
+
+def test_what_plan_raises_is_raised_in_the_caller(pool, ur10):
+    with pytest.raises(ValueError, match='decision variables'):
+        pool.plan(small(ur10), initial=np.zeros(3))
+    assert pool.plan(small(ur10)).success
+
+
+def test_the_core_errors_survive_the_process_boundary():
+    import pickle
+    error = pickle.loads(pickle.dumps(InvalidRequestError('waypoints[1].position', 'NaN')))
+    assert (error.field, error.reason) == ('waypoints[1].position', 'NaN')
+    assert str(error) == 'waypoints[1].position: NaN'
