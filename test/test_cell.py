@@ -4,12 +4,16 @@
 The stand-in planner stretches the time-optimal trajectory (Ruckig) to the requested
 duration, and the stand-in cost models are C(T) = a/T + b·T, so that these tests check
 the scheduler's bookkeeping — windows, commits, timelines, energy accounting, sequence
-checks — in milliseconds; the optimizer and cost models themselves have their own tests,
-and test_cell_nodes.py runs the whole flow with them over DDS.
+checks, the robots' clearance — in milliseconds (seconds where robots collide); the
+optimizer and cost models themselves have their own tests, and test_cell_nodes.py runs
+the whole flow with them over DDS.
 """
 from __future__ import annotations
 
+import dataclasses
+import itertools
 import math
+import re
 from pathlib import Path
 
 import numpy as np
@@ -20,11 +24,12 @@ import yaml
 from energy_planner.cell import ObjectArrival, load_cell
 from energy_planner.errors import ConfigError
 from energy_planner.scheduling.cell_journal import CellJournal
-from energy_planner.scheduling.cell_schedule import (DEFAULT_PICK_FRACTION, CellScheduler, Motion,
-                                                     PlanningFailed)
+from energy_planner.scheduling.cell_schedule import (DEFAULT_PICK_FRACTION, RETIME_STEP_S,
+                                                     CellScheduler, Motion, PlanningFailed)
 from energy_planner.scheduling.cost_model import CostModel, CostSample, ModelForm
 from energy_planner.trajectory import evaluate
 from energy_planner.trajectory.baseline import time_optimal
+from energy_planner.trajectory.collision import min_distance_between
 from energy_planner.trajectory.objective import Objective
 
 SMALL_CELL = Path(__file__).parent / 'data' / 'small_cell.yaml'
@@ -175,11 +180,9 @@ def test_every_object_is_scheduled_within_its_window_on_continuous_timelines(cel
     assert plan.idle_energy > 0 and plan.baseline_idle_energy > 0
 
 
-def test_idle_energy_is_the_holding_energy_outside_the_motions(cell):
-    s = scheduler(cell)
-    for a in _arrivals(cell):
-        s.add(a)
-    plan = s.replan(now=-10.0)
+def _holding_energy(cell, plan):
+    """Σ over the robots of the holding energy outside their motions over the horizon:
+    at home before the first, at the place pose after each."""
     expected = 0.0
     for i, r in enumerate(cell.robots):
         pose, t = r.home, plan.horizon[0]
@@ -187,7 +190,15 @@ def test_idle_energy_is_the_holding_energy_outside_the_motions(cell):
             expected += evaluate.idle_energy(r.robot, pose, task.start_s - t, Objective.ENERGY_LOSS)
             pose, t = r.place_configuration, task.finish_s
         expected += evaluate.idle_energy(r.robot, pose, plan.horizon[1] - t, Objective.ENERGY_LOSS)
-    assert plan.idle_energy == pytest.approx(expected, rel=1e-12)
+    return expected
+
+
+def test_idle_energy_is_the_holding_energy_outside_the_motions(cell):
+    s = scheduler(cell)
+    for a in _arrivals(cell):
+        s.add(a)
+    plan = s.replan(now=-10.0)
+    assert plan.idle_energy == pytest.approx(_holding_energy(cell, plan), rel=1e-12)
 
 
 def test_started_tasks_are_kept_and_later_arrivals_rescheduled_around_them(cell):
@@ -350,7 +361,7 @@ def test_a_failed_further_pick_iteration_keeps_the_first_motion_and_reports_its_
     assert task.pick_offset_m > cell.pick_tolerance_m
 
 
-def test_the_robots_clearance_is_checked_along_the_timelines(cell, tmp_path):
+def test_the_robots_clearance_is_checked_along_the_timelines(cell):
     s = scheduler(cell)
     for a in _arrivals(cell):
         s.add(a)
@@ -359,15 +370,242 @@ def test_the_robots_clearance_is_checked_along_the_timelines(cell, tmp_path):
     assert clearance.robots == ('robot1', 'robot2')
     assert plan.horizon[0] <= clearance.time <= plan.horizon[1]
     assert 0.0 < clearance.distance < 2.0 and not plan.conflicts
-    # The same cell with robot 2 (its base, place and picking area) moved next to robot 1.
+
+
+# --- two robots sharing space (issue 7) -------------------------------------------------------
+
+def _crowd(data):
+    """Robot 2 1 m from robot 1 (1.6 m in small_cell), picking in a 0.2 m stretch of the
+    belt inside robot 1's area: their rest poses stay at least 0.4 m apart, but their arms
+    collide when they reach for neighbouring objects at the same time."""
+    data['robots'][1].update(base={'position': [1.0, 0.7, 0.0], 'yaw': 0.0},
+                             place=[1.0, 1.4, 0.3], picking_area=[1.2, 1.4])
+
+
+# The independent checks of clearance sample the timelines this many times as densely
+# as the scheduler does (like the collision module's check of a plan).
+DENSE = 4
+
+
+@pytest.fixture(scope='module')
+def crowded(tmp_path_factory):
+    return load_cell(_write_cell(tmp_path_factory.mktemp('crowded'), _crowd))
+
+
+def _positions(t, q, grid):
+    """q(t) interpolated linearly at ``grid`` (held beyond the ends), shape (len(grid), dof)."""
+    return np.column_stack([np.interp(grid, t, q[:, j]) for j in range(q.shape[1])])
+
+
+def _closest(cell, paths):
+    """The closest approach of any two robots; ``paths``: robot index → joint positions on
+    one time grid."""
+    return min((min_distance_between(cell.robots[a].robot, paths[a], cell.robots[b].robot,
+                                     paths[b])
+                for a, b in itertools.combinations(sorted(paths), 2)),
+               key=lambda c: c.distance)
+
+
+def _published_clearance(cell, plan, step):
+    """The closest approach of the robots along the published timelines, resampled every
+    ``step`` through each motion and at every motion's end and the horizon's ends (between
+    motions every robot holds still)."""
+    grid = np.unique(np.concatenate([np.arange(t.start_s, t.finish_s, step) for t in plan.tasks] +
+                                    [[t.finish_s for t in plan.tasks], plan.horizon]))
+    return _closest(cell, {i: _positions(plan.timelines[r.name].t, plan.timelines[r.name].q, grid)
+                           for i, r in enumerate(cell.robots)})
+
+
+def _naive(s, arrivals, now):
+    """The tasks as the dynamic program schedules them, optimized, before any conflict is
+    resolved; one per robot."""
+    tasks, *_ = s._schedule(list(arrivals), now + s.cell.commit_lead_s)
+    assert len({t.robot for t in tasks}) == len(tasks)
+    return tasks
+
+
+def _naive_clearance(cell, tasks, step):
+    """The closest approach when each of ``tasks`` is its robot's only motion (home before
+    it, the place pose after), every ``step`` over their span."""
+    grid = np.arange(min(t.start_s for t in tasks), max(t.finish_s for t in tasks), step)
+    return _closest(cell, {t.robot: _positions(t.start_s + t.motion.samples.t,
+                                               t.motion.samples.q, grid) for t in tasks})
+
+
+def _assert_feasible_and_accounted(cell, plan, arrivals, lead, cost_scale=lambda robot: 1.0):
+    """Every tentative task starts in its window and grasps its object where the object
+    is at the pick; every object is a task or unscheduled, once; the energies are those
+    of the tasks (C(T) of the stand-in models, times ``cost_scale(robot)``) and of the
+    holds between them."""
+    for task in plan.tasks:
+        if not task.committed:
+            t_in, t_out = cell.start_window(task.robot, task.arrival)
+            assert max(t_in, lead) - 1e-9 <= task.start_s <= t_out + 1e-9
+        r = cell.robots[task.robot]
+        grasp = r.robot.base_pose * r.robot.tool_pose(task.waypoints[cell.pick_waypoint])
+        offset = np.linalg.norm(grasp.translation -
+                                cell.object_position(task.arrival, task.pick_time_s))
+        assert offset <= cell.pick_tolerance_m + 1e-6
+        T = task.duration_s
+        assert task.predicted_energy == pytest.approx(cost_scale(task.robot) * (200 / T + 10 * T))
+    ids = [t.object_id for t in plan.tasks] + [u.arrival.object_id for u in plan.unscheduled]
+    assert sorted(ids) == sorted(a.object_id for a in arrivals)
+    assert plan.predicted_energy == pytest.approx(sum(t.predicted_energy for t in plan.tasks))
+    assert plan.realized_energy == pytest.approx(sum(t.motion.cost for t in plan.tasks))
+    assert plan.idle_energy == pytest.approx(_holding_energy(cell, plan), rel=1e-12)
+
+
+def test_concurrent_motions_that_would_collide_are_retimed_within_their_windows(crowded):
+    cell, now = crowded, -1.0
+    margin, step = cell.options.collision_margin_m, cell.sample_period_s / DENSE
+    # 10 cm apart on the belt: robot 2 can take the first only until 1.5 s, robot 1 both;
+    # one each is cheapest, and they would reach for them together.
+    arrivals = [ObjectArrival('o1', 1, 0.0, (1.25, 0.0)), ObjectArrival('o2', 2, 0.0, (1.15, 0.0))]
+    s = scheduler(cell)
+    for a in arrivals:
+        s.add(a)
+    naive = {t.object_id: t for t in _naive(s, arrivals, now)}
+    assert _naive_clearance(cell, list(naive.values()), step).distance < margin
+    plan = s.replan(now)
+    assert not plan.unscheduled and not plan.conflicts
+    assert _published_clearance(cell, plan, step).distance >= margin
+    assert all(t.robot == naive[t.object_id].robot for t in plan.tasks)
+    assert any(t.start_s > naive[t.object_id].start_s + 1e-9 for t in plan.tasks)
+    _assert_feasible_and_accounted(cell, plan, arrivals, now + cell.commit_lead_s)
+
+
+def test_a_started_task_keeps_its_times_and_a_colliding_new_one_gives_way(crowded):
+    cell = crowded
+    margin, step = cell.options.collision_margin_m, cell.sample_period_s / DENSE
+    first = ObjectArrival('o1', 1, 0.0, (1.25, 0.0))
+    second = ObjectArrival('o2', 2, 0.0, (1.15, 0.0))
+    s = scheduler(cell)
+    s.add(first)
+    (started,) = s.replan(now=-1.0).tasks
+    s.add(second)
+    now = started.start_s - cell.commit_lead_s + 0.01          # the first task is committed
+    plan = s.replan(now)
+    kept = next(t for t in plan.tasks if t.object_id == 'o1')
+    assert kept.committed and kept.robot == started.robot and kept.start_s == started.start_s
+    np.testing.assert_array_equal(kept.motion.samples.q, started.motion.samples.q)
+    (naive,) = _naive(s, [second], now)          # o2 alone, around the committed task
+    assert _naive_clearance(cell, [kept, naive], step).distance < margin
+    new = next(t for t in plan.tasks if t.object_id == 'o2')
+    assert new.robot != kept.robot and new.start_s > naive.start_s
+    assert not plan.conflicts and _published_clearance(cell, plan, step).distance >= margin
+    _assert_feasible_and_accounted(cell, plan, [first, second], now + cell.commit_lead_s)
+
+
+# Robot 1 can take o2 only until 0.1 s after the earliest start (0.4 s), robot 2 o1
+# likewise, and neither can take both: they would reach across each other at once.
+CROSSED = ([ObjectArrival('o1', 1, 0.0, (1.35, 0.0)), ObjectArrival('o2', 2, 0.0, (1.40, 0.0))],
+           -0.6)
+
+
+def test_a_collision_no_retime_clears_is_reported_with_the_robot_time_and_distance(crowded):
+    cell, (arrivals, now) = crowded, CROSSED
+    margin, step = cell.options.collision_margin_m, cell.sample_period_s / DENSE
+    s = scheduler(cell)
+    for a in arrivals:
+        s.add(a)
+    naive = _naive(s, arrivals, now)
+    assert _naive_clearance(cell, naive, step).distance < margin
+    for t in naive:
+        assert cell.start_window(t.robot, t.arrival)[1] - t.start_s < RETIME_STEP_S
+    plan = s.replan(now)
+    (dropped,) = plan.unscheduled
+    (kept,) = plan.tasks
+    lost = next(t for t in naive if t.arrival is dropped.arrival)
+    found = re.match(rf'{cell.robots[lost.robot].name}: (-?[0-9.]+) m from '
+                     rf'{cell.robots[kept.robot].name} at ([0-9.]+) s, closer than the '
+                     rf'collision margin', dropped.reason)
+    assert found, dropped.reason
+    assert float(found[1]) < margin and lost.start_s <= float(found[2]) <= lost.finish_s
+    assert not plan.conflicts and _published_clearance(cell, plan, step).distance >= margin
+    _assert_feasible_and_accounted(cell, plan, arrivals, now + cell.commit_lead_s)
+
+
+class Robot3Costly(Models):
+    """Robot 3's tasks cost five times as much: the dynamic program leaves it idle."""
+
+    def model(self, problem, task_id):
+        model = super().model(problem, task_id)
+        if '/robot3/' not in task_id:
+            return model
+        return dataclasses.replace(model, coefficients=5 * model.coefficients)
+
+
+def test_a_collision_no_retime_clears_moves_the_object_to_a_robot_whose_window_allows(tmp_path):
+    def third(data):
+        _crowd(data)
+        data['robots'].append(dict(data['robots'][1], name='robot3', picking_area=[3.0, 3.9],
+                                   base={'position': [2.6, 0.7, 0.0], 'yaw': 0.0},
+                                   place=[2.6, 1.4, 0.3]))
+    cell, (arrivals, now) = load_cell(_write_cell(tmp_path, third)), CROSSED
+    margin, step = cell.options.collision_margin_m, cell.sample_period_s / DENSE
+    s = CellScheduler(cell, Objective.ENERGY_LOSS, Robot3Costly(), StretchedRuckig())
+    for a in arrivals:
+        s.add(a)
+    naive = {t.object_id: t for t in _naive(s, arrivals, now)}
+    assert {t.robot for t in naive.values()} == {0, 1}
+    assert _naive_clearance(cell, list(naive.values()), step).distance < margin
+    plan = s.replan(now)
+    assert not plan.unscheduled and not plan.conflicts
+    (moved,) = [t for t in plan.tasks if t.robot == 2]
+    (stayed,) = [t for t in plan.tasks if t.robot != 2]
+    assert stayed.robot == naive[stayed.object_id].robot
+    assert moved.start_s >= cell.start_window(2, moved.arrival)[0] - 1e-9
+    assert _published_clearance(cell, plan, step).distance >= margin
+    _assert_feasible_and_accounted(cell, plan, arrivals, now + cell.commit_lead_s,
+                                   cost_scale=lambda robot: 5.0 if robot == 2 else 1.0)
+
+
+def test_motions_into_the_other_robots_resting_arm_are_not_kept(tmp_path):
+    # Robot 2 (its base, place and picking area) next to robot 1: a task of either runs
+    # into the other's arm holding still at home, whenever it starts.
     def crowd(data):
         data['robots'][1].update(base={'position': [0.3, 0.7, 0.0], 'yaw': 0.0},
                                  place=[0.3, 1.4, 0.3], picking_area=[1.0, 1.6])
-    near = _write_cell(tmp_path, crowd)
-    crowded = load_cell(near)
-    s = scheduler(crowded)
-    for a in _arrivals(crowded):
-        s.add(a)
+    near = load_cell(_write_cell(tmp_path, crowd))
+    s = scheduler(near)
+    (arrival, *_) = _arrivals(near)
+    s.add(arrival)
     plan = s.replan(now=-10.0)
-    (conflict,) = plan.conflicts
-    assert conflict.distance < conflict.margin
+    assert not plan.tasks and not plan.conflicts
+    (dropped,) = plan.unscheduled
+    assert dropped.arrival is arrival
+    assert re.search(r'm from robot[12] at [0-9.]+ s, closer than the collision margin',
+                     dropped.reason), dropped.reason
+
+
+def test_a_task_whose_rest_pose_changed_is_planned_again_from_the_new_one(cell):
+    # What a drop or a reassignment can leave behind: robot 1's first task planned from
+    # its place pose, its second from home.
+    s = scheduler(cell)
+    a1, a2, _ = _arrivals(cell)
+    start = cell.start_window(0, a1)[0]
+    first = s._realize(a1, 0, False, start, 5.0, 0.0)
+    second = s._realize(a2, 0, True, start + 5.0, 5.0, 0.0)
+    unscheduled = []
+    tasks = s._rechain([second, first], unscheduled)
+    assert not unscheduled and [t.object_id for t in tasks] == [a1.object_id, a2.object_id]
+    assert [t.from_home for t in tasks] == [True, False]
+    r = cell.robots[0]
+    for task, rest, before in zip(tasks, (r.home, r.place_configuration), (first, second)):
+        np.testing.assert_allclose(task.motion.samples.q[0], rest, atol=1e-9)
+        assert (task.start_s, task.duration_s) == (before.start_s, before.duration_s)
+        assert task.predicted_energy == pytest.approx(200 / 5.0 + 10 * 5.0)
+
+    class NotFromHome(StretchedRuckig):
+        def plan(self, problem, warm):
+            if np.allclose(problem.waypoints[0].position, r.home):
+                raise PlanningFailed('infeasible: no trajectory satisfies every limit')
+            return super().plan(problem, warm)
+
+    s = scheduler(cell, NotFromHome())
+    first = s._realize(a1, 0, False, start, 5.0, 0.0)
+    unscheduled = []
+    assert s._rechain([first], unscheduled) == []
+    (dropped,) = unscheduled
+    assert dropped.arrival is a1
+    assert 'could not be planned from its home: infeasible' in dropped.reason

@@ -23,9 +23,34 @@ Objects arrive on conveyor 1 (``cell.ObjectArrival``). On every re-plan, at cell
 4. Timelines: each robot holds its home pose until its first task, then runs its tasks
    and holds its place pose between them; idle energy is the holding energy
    (``evaluate.idle_energy``) of every interval without motion over the schedule's
-   horizon. Every pair of robots with collision models is checked along the timelines
-   (``collision.min_distance_between``); a pair closer than the collision margin is a
-   conflict the schedule reports (``CellSchedule.conflicts``) — it is not resolved yet.
+   horizon.
+5. The robots share space (issue 7): during every tentative task's motion, its robot's
+   timeline is checked against every other robot's (``collision.min_distance_between``
+   at the instants k·Δt of the cell clock, Δt the cell's sample period, both timelines
+   interpolated linearly). A distance d below the collision margin m plus
+   ``CLEARANCE_SLACK_M`` at time t between robots a and b is a conflict of the
+   tentative tasks moving at t, taken later-starting first (committed ones are already
+   executing and stay as they are). It is resolved by, in this order:
+   (a) retiming: delaying the task to the earliest start s' that clears — candidates the
+       end of the other robot's conflicting motion, every ``RETIME_STEP_S`` after its
+       start and the latest start — with s' in its start window (``Cell.start_window``
+       cut to the robot's free time and the commit lead) and s' + T before its robot's
+       next task; each candidate is screened with the motion shifted in time (its
+       robot holding its rest pose until s'), then the task is optimized again at s'
+       (the pick point follows the object), so the next round checks the real motion;
+   (b) reassigning: the object to another robot, at the earliest start in that robot's
+       window where the task fits between its tasks (T clipped to its cost models'
+       range), once per object;
+   (c) dropping the task: reported in ``CellSchedule.unscheduled`` with the robot, the
+       other robot, t and d.
+   A robot's first tentative task starts from home if it has not moved yet, every other
+   one from its place pose: a task that gains or loses that place through (b) or (c) is
+   optimized again from its new rest pose. After ``RESOLVE_ROUNDS`` rounds, each
+   remaining conflict drops its task, so no tentative motion comes closer than the
+   margin to another robot at those instants. Every pair of robots is then checked at
+   the same instants over the whole horizon (``CellSchedule.robot_clearance``); what
+   remains below the margin (between committed tasks, or robots holding still) is
+   reported in ``CellSchedule.conflicts``.
 
 The baseline (thesis Table 4.1, "Reflexxes"): every task through the same joint
 waypoints by the time-optimal jerk-limited trajectory (Ruckig), timed so that it picks
@@ -42,6 +67,7 @@ The core is pure Python; the scheduler node supplies ROS-backed ``ModelSource`` 
 from __future__ import annotations
 
 import dataclasses
+import itertools
 import logging
 import math
 from dataclasses import dataclass
@@ -69,6 +95,26 @@ PICK_ITERATIONS = 3
 # First guess of the pick's passing time as a fraction of the task's duration, until a
 # robot's first planned task gives its own.
 DEFAULT_PICK_FRACTION = 0.35
+# Conflict resolution between robots (module docstring, point 5). Each round resolves
+# one conflict with one change and costs a clearance check of every tentative motion
+# plus up to PICK_ITERATIONS solves: twelve let about four conflicts each take a retime,
+# a second retime after the re-planned pick moved, and a reassignment; conflicts left
+# after them drop their tasks.
+RESOLVE_ROUNDS = 12
+# The grid of retime candidates [s]: each costs a clearance check of the shifted
+# motion (about 1 ms per sample and robot pair); at the belt's 0.1 m/s a quarter second
+# moves the pick 2.5 cm.
+RETIME_STEP_S = 0.25
+# Tentative motions keep this much more than the collision margin on the sample grid
+# [m]: between grid points the interpolated timelines come closer than at them, by
+# about ½ d̈ (Δt/2)² near a closest approach (a fraction of a millimetre at the tests'
+# Δt = 0.05 s, d̈ the second derivative of the distance).
+CLEARANCE_SLACK_M = 0.002
+# A retime candidate is first checked on every SCREEN_STRIDE-th point of the cell's
+# sample grid: most candidates collide over several of them (robots overlap by
+# centimetres for tenths of a second), so they are rejected at a quarter of the cost;
+# the rest are checked on the full grid.
+SCREEN_STRIDE = 4
 
 
 # --- what the scheduler is given --------------------------------------------------------------
@@ -282,6 +328,54 @@ class CellSchedule:
         return self.baseline_motion_energy + self.baseline_idle_energy
 
 
+@dataclass(frozen=True)
+class _Conflict:
+    """A tentative task's motion closer to robot ``other`` than the collision margin plus
+    ``CLEARANCE_SLACK_M``.
+
+    Attributes:
+        task: The tentative task.
+        other: The other robot's index.
+        clearance: The closest approach during the motion (the task's robot first).
+        other_task: What the other robot is doing then (None: holding still).
+    """
+
+    task: TaskPlan
+    other: int
+    clearance: RobotClearance
+    other_task: TaskPlan | None
+
+    @property
+    def movable(self) -> list[TaskPlan]:
+        """The conflict's tentative tasks, the later-starting first."""
+        tasks = [self.task]
+        if self.other_task is not None and not self.other_task.committed:
+            tasks.append(self.other_task)
+        return sorted(tasks, key=lambda t: t.start_s, reverse=True)
+
+    def opponent(self, task: TaskPlan) -> int:
+        """The robot that ``task`` (one of the conflict's) comes too close to."""
+        return self.other if task is self.task else self.task.robot
+
+    def __str__(self) -> str:
+        c = self.clearance
+        return (f'{c.robots[0]} and {c.robots[1]} {c.distance:.3f} m apart at {c.time:.2f} s '
+                f'(margin {c.margin:.3f} m)')
+
+
+def _duration_range(model: CostModel, first: CostModel | None) -> tuple[float, float]:
+    """[T_min, T_max] of a robot's next task: its cost model's range, cut to that of its
+    first-motion model ``first`` while it may still start from home."""
+    if first is None:
+        return model.t_min_s, model.t_max_s
+    return max(model.t_min_s, first.t_min_s), min(model.t_max_s, first.t_max_s)
+
+
+def _replaced(tasks, old: TaskPlan, new: TaskPlan) -> list[TaskPlan]:
+    """``tasks`` with ``old`` (by identity) replaced by ``new``, by start time."""
+    return sorted((new if t is old else t for t in tasks), key=lambda t: t.start_s)
+
+
 # --- the scheduler ----------------------------------------------------------------------------
 
 class CellScheduler:
@@ -361,8 +455,9 @@ class CellScheduler:
         done = {t.arrival.sequence for t in self.committed}
         pending = [a for s, a in sorted(self.arrivals.items()) if s not in done]
         tasks, unscheduled, optimal, message = self._schedule(pending, lead)
+        tasks, notes = self._resolve(tasks, unscheduled, lead)
         self.tentative = tasks
-        return self._result(unscheduled, optimal, message)
+        return self._result(unscheduled, optimal, '; '.join(m for m in [message, *notes] if m))
 
     def _task_id(self, robot: int, from_home: bool) -> str:
         where = 'home' if from_home else 'place'
@@ -373,30 +468,43 @@ class CellScheduler:
         problem = self.cell.task_problem(robot, self.objective, from_home=from_home)
         return self.models.model(problem, self._task_id(robot, from_home))
 
+    def _robot_states(self) -> tuple[list[float], list[bool]]:
+        """Per robot: when it is free (its last committed task's finish; −inf without
+        one) and whether it is still at home (no committed task)."""
+        free_from, at_home = [], []
+        for i in range(len(self.cell.robots)):
+            mine = [t for t in self.committed if t.robot == i]
+            free_from.append(max((t.finish_s for t in mine), default=-math.inf))
+            at_home.append(not mine)
+        return free_from, at_home
+
+    def _start_window(self, robot, arrival, free_from, lead):
+        """The starts open to robot ``robot`` for ``arrival``: [max(t_in, free_from,
+        lead), t_out] of ``Cell.start_window``. Returns (window, None), or (None, the
+        reason) when it is empty."""
+        name = self.cell.robots[robot].name
+        window = self.cell.start_window(robot, arrival)
+        if window is None:
+            return None, f'{name}: the belt stands still outside its area'
+        lo, hi = max(window[0], free_from, lead), window[1]
+        if hi < lo:
+            return None, (f'{name}: leaves the picking area at {hi:.2f} s, before the robot '
+                          f'can start ({lo:.2f} s)')
+        return (lo, hi), None
+
     def _schedule(self, pending, lead):
         cell = self.cell
         if not pending:
             return [], [], True, 'nothing to schedule'
-        free_from, at_home = [], []
-        for i in range(len(cell.robots)):
-            mine = [t for t in self.committed if t.robot == i]
-            free_from.append(max((t.finish_s for t in mine), default=-math.inf))
-            at_home.append(not mine)
+        free_from, at_home = self._robot_states()
         pairs, reasons, windows = {}, {}, {}
         for j, arrival in enumerate(pending):
             for i in range(len(cell.robots)):
-                window = cell.start_window(i, arrival)
+                window, reason = self._start_window(i, arrival, free_from[i], lead)
                 if window is None:
-                    reasons.setdefault(j, []).append(f'{cell.robots[i].name}: the belt '
-                                                     f'stands still outside its area')
-                    continue
-                lo, hi = max(window[0], free_from[i], lead), window[1]
-                if hi < lo:
-                    reasons.setdefault(j, []).append(
-                        f'{cell.robots[i].name}: leaves the picking area at {hi:.2f} s, '
-                        f'before the robot can start ({lo:.2f} s)')
-                    continue
-                windows[(i, j)] = (lo, hi)
+                    reasons.setdefault(j, []).append(reason)
+                else:
+                    windows[(i, j)] = window
         origin = min((w[0] for w in windows.values()), default=lead)
         models, failed = {}, {}
         for i in sorted({i for i, _ in windows}):
@@ -411,8 +519,7 @@ class CellScheduler:
                 reasons.setdefault(j, []).append(failed[i])
                 continue
             model, first = models[i]
-            shortest = model.t_min_s if first is None else max(model.t_min_s, first.t_min_s)
-            longest = model.t_max_s if first is None else min(model.t_max_s, first.t_max_s)
+            shortest, longest = _duration_range(model, first)
             pairs[(i, j)] = RobotTask(cost=model, first_cost=first, start_min=lo - origin,
                                       start_max=hi - origin, min_duration=shortest,
                                       max_duration=longest)
@@ -493,6 +600,207 @@ class CellScheduler:
         self._realized[key] = task
         return task
 
+    # --- clearance between robots (module docstring, point 5) ----------------------------
+
+    def _resolve(self, tasks, unscheduled, lead):
+        """Resolve the conflicts of the tentative ``tasks``; the dropped ones are appended
+        to ``unscheduled``. Returns the tentative tasks, by start, and a note per change."""
+        tasks, notes, reassigned = sorted(tasks, key=lambda t: t.start_s), [], set()
+        for _ in range(RESOLVE_ROUNDS):
+            conflict = self._first_conflict(tasks)
+            if conflict is None:
+                return tasks, notes
+            tasks, note = self._settle(conflict, tasks, unscheduled, lead, reassigned)
+            notes.append(note)
+        while (conflict := self._first_conflict(tasks)) is not None:
+            tasks, note = self._drop(conflict.movable[0], conflict, tasks, unscheduled,
+                                     f'not resolved within {RESOLVE_ROUNDS} rounds')
+            notes.append(note)
+        return tasks, notes
+
+    def _settle(self, conflict: _Conflict, tasks, unscheduled, lead, reassigned):
+        """One conflict: retime one of its tentative tasks, else reassign one (an object
+        at most once, so that none moves back and forth), else drop the later-starting.
+        Returns the tasks and a note."""
+        for task in conflict.movable:
+            retimed = self._retime(task, conflict, tasks, lead)
+            if retimed is not None:
+                note = (f'object {task.object_id}: {self.cell.robots[task.robot].name} '
+                        f'starts {retimed.start_s - task.start_s:.2f} s later ({conflict})')
+                log.info('%s', note)
+                return _replaced(tasks, task, retimed), note
+        for task in conflict.movable:
+            if task.arrival.sequence in reassigned:
+                continue
+            moved = self._reassign(task, tasks, unscheduled, lead)
+            if moved is not None:
+                reassigned.add(task.arrival.sequence)
+                tasks, robot = moved
+                note = (f'object {task.object_id}: moved from {self.cell.robots[task.robot].name}'
+                        f' to {self.cell.robots[robot].name} ({conflict})')
+                log.info('%s', note)
+                return tasks, note
+        return self._drop(conflict.movable[0], conflict, tasks, unscheduled,
+                          'no start in its window clears it and no other robot can take it')
+
+    def _first_conflict(self, tasks) -> _Conflict | None:
+        """The first tentative task (by start) whose motion comes closer to another robot
+        than the margin plus ``CLEARANCE_SLACK_M`` (``_motion_conflict``), with the closest
+        such robot; None if there is none."""
+        if not tasks:
+            return None
+        timelines = self._check_timelines(tasks)
+        for task in tasks:
+            found = self._motion_conflict(task, timelines, task.start_s)
+            if found is not None:
+                other, clearance = found
+                moving = next((t for t in self.committed + list(tasks) if t.robot == other
+                               and t.start_s <= clearance.time <= t.finish_s), None)
+                return _Conflict(task, other, clearance, moving)
+        return None
+
+    def _check_timelines(self, tasks) -> dict[int, Timeline]:
+        """By robot index, the timelines (``_timeline``) of the robots with collision
+        models, for the committed tasks and ``tasks``, over the span of their motions."""
+        everything = sorted(self.committed + list(tasks), key=lambda t: t.start_s)
+        span = (min(t.start_s for t in everything), max(t.finish_s for t in everything))
+        return {i: self._timeline(i, [t for t in everything if t.robot == i], span)
+                for i, r in enumerate(self.cell.robots) if r.robot.collision is not None}
+
+    def _motion_conflict(self, task: TaskPlan, timelines, begin: float,
+                         period: float | None = None):
+        """From ``begin`` to the end of ``task``'s motion: the other robot that comes
+        closest to ``task``'s robot, if closer than the margin plus ``CLEARANCE_SLACK_M``,
+        and that clearance (``_pair_clearance`` on a lattice of ``period``, by default the
+        cell's sample period); None if every other robot keeps its distance."""
+        if task.robot not in timelines:
+            return None
+        found = [(other, self._pair_clearance(task.robot, timelines[task.robot], other,
+                                              timeline, begin, task.finish_s, period))
+                 for other, timeline in timelines.items() if other != task.robot]
+        close = [(other, c) for other, c in found
+                 if c.distance < c.margin + CLEARANCE_SLACK_M]
+        return min(close, key=lambda f: f[1].distance, default=None)
+
+    def _retime(self, task: TaskPlan, conflict: _Conflict, tasks, lead) -> TaskPlan | None:
+        """``task`` delayed to the earliest start s' that clears (point 5a) and optimized
+        there; None if no start does or the optimization fails.
+
+        s' ranges over (s, s_max], s_max = min(the window's end, the robot's next start −
+        T, the last finish of every other task: later, all the others hold still); the
+        candidates are s + k·``RETIME_STEP_S``, the end of the other robot's conflicting
+        motion, and s_max.
+        """
+        free_from, _ = self._robot_states()
+        (_, hi), _ = self._start_window(task.robot, task.arrival, free_from[task.robot], lead)
+        others = [t for t in self.committed + list(tasks) if t is not task]
+        latest = min(hi, max((t.finish_s for t in others), default=task.start_s),
+                     min((t.start_s for t in tasks if t.robot == task.robot and
+                          t.start_s > task.start_s), default=math.inf) - task.duration_s)
+        if latest <= task.start_s:
+            return None
+        candidates = {latest} | {task.start_s + k * RETIME_STEP_S for k in
+                                 range(1, int((latest - task.start_s) / RETIME_STEP_S) + 1)}
+        other = conflict.task if task is conflict.other_task else conflict.other_task
+        if other is not None:
+            candidates.add(other.finish_s)
+        coarse = SCREEN_STRIDE * self.cell.sample_period_s
+        for start in sorted(c for c in candidates if task.start_s < c <= latest):
+            shifted = dataclasses.replace(task, start_s=start,
+                                          pick_time_s=task.pick_time_s + start - task.start_s)
+            trial = self._check_timelines(_replaced(tasks, task, shifted))
+            if any(self._motion_conflict(shifted, trial, task.start_s, period) is not None
+                   for period in (coarse, self.cell.sample_period_s)):
+                continue
+            try:
+                return self._realize(task.arrival, task.robot, task.from_home, start,
+                                     task.duration_s, task.predicted_energy)
+            except (PlanningFailed, EnergyPlannerError) as error:
+                log.info('object %s: no retime to %.2f s: %s', task.object_id, start, error)
+                return None
+        return None
+
+    def _reassign(self, task: TaskPlan, tasks, unscheduled, lead):
+        """``task``'s object given to another robot (point 5b), at the earliest start in
+        that robot's window where a duration in its cost models' range (``task``'s own T
+        where it fits) fits between its tasks. Returns the tasks (``_rechain``ed) and the
+        robot, or None if no robot can take it."""
+        free_from, at_home = self._robot_states()
+        rest = [t for t in tasks if t is not task]
+        for robot in range(len(self.cell.robots)):
+            if robot == task.robot:
+                continue
+            window, _ = self._start_window(robot, task.arrival, free_from[robot], lead)
+            if window is None:
+                continue
+            try:
+                model = self._model(robot, False)
+                first = self._model(robot, True) if at_home[robot] else None
+            except (PlanningFailed, EnergyPlannerError):
+                continue
+            shortest, longest = _duration_range(model, first)
+            mine = [t for t in rest if t.robot == robot]
+            for after, before in zip([-math.inf] + [t.finish_s for t in mine],
+                                     [t.start_s for t in mine] + [math.inf]):
+                start = max(after, window[0])
+                if start > window[1]:
+                    break
+                duration = min(max(task.duration_s, shortest), longest, before - start)
+                if duration < shortest:
+                    continue
+                from_home = at_home[robot] and after == -math.inf
+                predicted = (first if from_home else model)(duration)
+                try:
+                    moved = self._realize(task.arrival, robot, from_home, start, duration,
+                                          predicted)
+                except (PlanningFailed, EnergyPlannerError) as error:
+                    log.info('object %s: %s cannot take it: %s', task.object_id,
+                             self.cell.robots[robot].name, error)
+                    break
+                return self._rechain(rest + [moved], unscheduled), robot
+        return None
+
+    def _drop(self, task: TaskPlan, conflict: _Conflict, tasks, unscheduled, why: str):
+        """``task`` unscheduled (point 5c), the reason naming the other robot, the time and
+        the distance. Returns the tasks (``_rechain``ed) and the reason."""
+        c = conflict.clearance
+        reason = (f'{self.cell.robots[task.robot].name}: {c.distance:.3f} m from '
+                  f'{self.cell.robots[conflict.opponent(task)].name} at {c.time:.2f} s, closer '
+                  f'than the collision margin {c.margin:.3f} m + {CLEARANCE_SLACK_M:.3f} m; '
+                  f'{why}')
+        log.warning('object %s unscheduled: %s', task.object_id, reason)
+        unscheduled.append(Unschedulable(task.arrival, reason))
+        return self._rechain([t for t in tasks if t is not task], unscheduled), \
+            f'object {task.object_id}: {reason}'
+
+    def _rechain(self, tasks, unscheduled) -> list[TaskPlan]:
+        """The tentative ``tasks`` with each robot's first one from home if the robot has
+        not moved yet and every other one from its place pose: a task whose rest pose
+        changed (a reassignment or a drop before it) is optimized again from the new one,
+        at its start and T, its predicted energy from that pose's cost model; one that
+        cannot be is appended to ``unscheduled`` with the reason."""
+        _, at_home = self._robot_states()
+        tasks = sorted(tasks, key=lambda t: t.start_s)
+        while True:
+            first = {}
+            for t in tasks:
+                first.setdefault(t.robot, t)
+            wrong = next((t for t in tasks
+                          if t.from_home != (at_home[t.robot] and first[t.robot] is t)), None)
+            if wrong is None:
+                return tasks
+            from_home, name = not wrong.from_home, self.cell.robots[wrong.robot].name
+            try:
+                again = self._realize(wrong.arrival, wrong.robot, from_home, wrong.start_s,
+                                      wrong.duration_s,
+                                      self._model(wrong.robot, from_home)(wrong.duration_s))
+                tasks = _replaced(tasks, wrong, again)
+            except (PlanningFailed, EnergyPlannerError) as error:
+                unscheduled.append(Unschedulable(wrong.arrival, (
+                    f'{name}: the task at {wrong.start_s:.2f} s could not be planned from its '
+                    f'{"home" if from_home else "place pose"}: {error}')))
+                tasks = [t for t in tasks if t is not wrong]
+
     # --- the result ------------------------------------------------------------------------
 
     def _result(self, unscheduled, optimal, message) -> CellSchedule:
@@ -520,26 +828,32 @@ class CellScheduler:
             robot_clearance=self._clearance(timelines, horizon))
 
     def _clearance(self, timelines, horizon) -> tuple:
-        """Every pair of robots with collision models, their timelines resampled on one
-        grid of the cell's sample period (positions interpolated linearly between the
-        timelines' samples; holds are constant): the smallest distance between them."""
-        robots = [(r, timelines[r.name]) for r in self.cell.robots
+        """Every pair of robots with collision models over ``horizon``
+        (``_pair_clearance``)."""
+        robots = [i for i, r in enumerate(self.cell.robots)
                   if r.name in timelines and r.robot.collision is not None]
-        if len(robots) < 2:
-            return ()
-        grid = np.arange(horizon[0], horizon[1] + 0.5 * self.cell.sample_period_s,
-                         self.cell.sample_period_s)
-        resampled = [np.column_stack([np.interp(grid, tl.t, tl.q[:, j])
-                                      for j in range(tl.q.shape[1])]) for _, tl in robots]
-        out = []
-        for a in range(len(robots)):
-            for b in range(a + 1, len(robots)):
-                c = min_distance_between(robots[a][0].robot, resampled[a], robots[b][0].robot,
-                                         resampled[b])
-                out.append(RobotClearance((robots[a][0].name, robots[b][0].name), c.distance,
-                                          float(grid[c.sample]), c.pair,
-                                          self.cell.options.collision_margin_m))
-        return tuple(out)
+        name = lambda i: self.cell.robots[i].name   # noqa: E731
+        return tuple(self._pair_clearance(a, timelines[name(a)], b, timelines[name(b)],
+                                          *horizon)
+                     for a, b in itertools.combinations(robots, 2))
+
+    def _pair_clearance(self, a: int, timeline_a: Timeline, b: int, timeline_b: Timeline,
+                        begin: float, end: float, period: float | None = None) -> RobotClearance:
+        """The smallest distance between robots a and b over [begin, end], their timelines
+        resampled at the instants k·``period`` of the cell clock in it (by default the
+        cell's sample period; positions interpolated linearly between the timelines'
+        samples, holds are constant). One lattice for every check: a check of part of the
+        horizon samples the instants that the check of the whole horizon does.
+        """
+        period = period or self.cell.sample_period_s
+        k = np.arange(math.ceil(begin / period - 1e-9), math.floor(end / period + 1e-9) + 1)
+        grid = k * period if len(k) else np.array([begin])
+        q = [np.column_stack([np.interp(grid, tl.t, tl.q[:, j]) for j in range(tl.q.shape[1])])
+             for tl in (timeline_a, timeline_b)]
+        ra, rb = self.cell.robots[a], self.cell.robots[b]
+        c = min_distance_between(ra.robot, q[0], rb.robot, q[1])
+        return RobotClearance((ra.name, rb.name), c.distance, float(grid[c.sample]), c.pair,
+                              self.cell.options.collision_margin_m)
 
     def _baseline(self, task: TaskPlan) -> tuple[float, float, float]:
         """(start, duration, energy) of the task done time-optimally (Ruckig) through
