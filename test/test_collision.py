@@ -20,7 +20,8 @@ from energy_planner.errors import ConfigError, InvalidRequestError
 from energy_planner.geometry import collision_model_from_config, obstacles_from_config
 from energy_planner.trajectory.collision import CollisionGeometry, min_distance_between
 from energy_planner.trajectory.objective import Objective
-from energy_planner.trajectory.optimizer import (CLEARANCE_TOLERANCE_M, TrajectoryOptimizer,
+from energy_planner.trajectory.optimizer import (CLEARANCE_TOLERANCE_M, COLLISION_ROW_SCALE_M,
+                                                 COLLISION_SOFTMIN_M, TrajectoryOptimizer,
                                                  check_clearance, plan)
 from energy_planner.trajectory.problem import (Duration, SolverOptions, TrajectoryProblem,
                                                Waypoint)
@@ -220,3 +221,26 @@ def test_bad_options_and_obstacles_without_a_model_are_refused(ur10):
     with pytest.raises(InvalidRequestError, match='obstacles'):
         TrajectoryProblem(ur10.with_collision(None), (Waypoint(A), Waypoint(B)),
                           obstacles=OBSTACLES)
+
+
+def test_a_clearance_row_bounds_the_minimum_of_its_window(ur10):
+    """Each row's soft minimum lies in [min − σ ln W, min] of its samples' distances, and
+    every pair's uniform samples are covered by its rows."""
+    problem = clearance_problem(ur10)
+    optimizer = TrajectoryOptimizer(problem)
+    x = optimizer.layout.initial_guess()
+    z, _, _ = optimizer.layout.sector_state(x, 0)
+    value, _ = optimizer._collision_rows(0, z, np.zeros(0, int))
+    windows = optimizer._collision_index[0]
+    d = optimizer.collision.distance_values(optimizer._collision_basis[0] @ z)
+    soft = problem.options.collision_margin_m - value * COLLISION_ROW_SCALE_M
+    for r in range(windows.n_rows):
+        members = windows.row == r
+        true_min = d[windows.sample[members], windows.pair[members]].min()
+        assert true_min - COLLISION_SOFTMIN_M * np.log(members.sum()) - 1e-12 <= soft[r]
+        assert soft[r] <= true_min + 1e-12
+    n, _ = optimizer.collision_points[0]
+    for p, stride in enumerate(optimizer.collision.strides):
+        covered = set(windows.sample[windows.pair == p])
+        assert covered == set(range(0, n, stride)) | {n - 1}
+    assert windows.n_rows < len(windows.sample) / 4     # fewer rows than samples

@@ -18,8 +18,10 @@ x → y_s = (z_s, T_s) (``problem.DecisionLayout``) → q, q̇, q̈ at the evalu
 (``energy``). One evaluation serves the objective and all constraints at the same x.
 
 The clearance rows (``collision``) sample each sector uniformly in normalized time, so
-densely that no pair can touch between samples at the velocity limits; their Jacobians
-∂d/∂q (witness points and frame Jacobians) enter through q = A₀ z_s like the torque rows'.
+densely that no pair can touch between samples at the velocity limits, and bound a soft
+minimum of each pair's distances over a window of consecutive samples (one row per
+window); their Jacobians ∂d/∂q (witness points and frame Jacobians) enter through
+q = A₀ z_s like the torque rows'.
 
 After the solve the trajectory is checked independently on a dense uniform grid
 (``evaluate``, and the clearance on a grid four times finer than the collision samples);
@@ -70,6 +72,14 @@ FTOL_REL = 1e-8
 XTOL_REL = 1e-8
 # Clearance rows c = (m − d) / COLLISION_ROW_SCALE_M ≤ 0: of order one, like the ratios.
 COLLISION_ROW_SCALE_M = 0.1
+# One clearance row per pair and COLLISION_WINDOW consecutive samples of it: the soft
+# minimum of the window's distances, with softness σ [m] (it lies at most σ ln W below the
+# true minimum: 1.4 mm). SLSQP's QP subproblem costs more than linearly in its rows.
+COLLISION_WINDOW = 16
+COLLISION_SOFTMIN_M = 5e-4
+# A sample whose weight in its window's soft minimum is below this leaves the row's
+# gradient (it is then more than 27 σ above the window's minimum).
+COLLISION_WEIGHT_FLOOR = 1e-12
 # Clearance rows within this distance of the margin join the working set at the start of a
 # solve, and after a run. A wide start: a run that ignores a pair drives deep into it and
 # rarely recovers (the cell task of bench/collision.py: no feasible point in 120 s with
@@ -150,6 +160,43 @@ class _SectorPoints:
         self.basis = tuple(spline.evaluation_matrix(self.s, r) for r in range(3))
 
 
+@dataclass(frozen=True)
+class _CollisionWindows:
+    """The clearance rows of one sector: member m of row ``row[m]`` is pair ``pair[m]`` at
+    collision sample ``sample[m]``; members are sorted by row, row r's start at
+    ``starts[r]``."""
+
+    sample: np.ndarray
+    pair: np.ndarray
+    row: np.ndarray
+    starts: np.ndarray
+
+    @property
+    def n_rows(self) -> int:
+        return len(self.starts)
+
+    @classmethod
+    def of(cls, n_uniform: int, n_extra: int, strides: np.ndarray) -> '_CollisionWindows':
+        """Pair p's uniform samples (every strides[p]-th, and the last) in windows of
+        COLLISION_WINDOW; each extra sample (from refinement, after the uniform ones) a
+        row of its own for every pair."""
+        samples, pairs = [], []
+        for p, stride in enumerate(strides):
+            uniform = np.unique(np.r_[np.arange(0, n_uniform, stride), n_uniform - 1])
+            for chunk in np.array_split(uniform, -(-len(uniform) // COLLISION_WINDOW)):
+                samples.append(chunk)
+                pairs.append(np.full(len(chunk), p))
+            for k in range(n_extra):
+                samples.append(np.array([n_uniform + k]))
+                pairs.append(np.array([p]))
+        sizes = np.array([len(c) for c in samples], dtype=int)
+        return cls(np.concatenate(samples) if samples else np.zeros(0, int),
+                   np.concatenate(pairs) if pairs else np.zeros(0, int),
+                   np.repeat(np.arange(len(sizes)), sizes),
+                   np.r_[0, np.cumsum(sizes)[:-1]].astype(int) if len(sizes) else
+                   np.zeros(0, int))
+
+
 class TrajectoryOptimizer:
     """Objective, constraints and their Jacobians of one problem, and the NLopt solve.
 
@@ -189,14 +236,9 @@ class TrajectoryOptimizer:
         for n, extra in self.collision_points:
             self._collision_basis.append(problem.spline.evaluation_matrix(
                 np.concatenate([np.linspace(0.0, 1.0, n), extra]), 0))
-            if self.collision is None:
-                self._collision_index.append((np.zeros(0, int), np.zeros(0, int)))
-                continue
-            uniform = np.arange(n)[:, None]
-            strides = self.collision.strides[None, :]
-            mask = np.vstack([(uniform % strides == 0) | (uniform == n - 1),
-                              np.ones((len(extra), self.collision.n_pairs), bool)])
-            self._collision_index.append(np.nonzero(mask))      # (sample, pair) per row
+            self._collision_index.append(_CollisionWindows.of(
+                n, len(extra), self.collision.strides if self.collision is not None
+                else np.zeros(0, int)))
         self._pin_data = self.robot.model.createData()
         self._cache_x = None
         self._cache = None
@@ -213,24 +255,44 @@ class TrajectoryOptimizer:
         self._working_collision = [np.zeros(0, int) for _ in range(n_sectors)]
 
     def _n_collision_rows(self, s: int) -> int:
-        return len(self._collision_index[s][0])
+        return self._collision_index[s].n_rows
 
     def _collision_rows(self, s: int, z: np.ndarray, rows: np.ndarray):
-        """Every clearance row of sector s, (m − d)/COLLISION_ROW_SCALE_M ordered by
-        (sample, pair), and ∂/∂y_s of rows ``rows``:
+        """Every clearance row of sector s and ∂/∂y_s of rows ``rows`` (sorted).
 
-            ∂c/∂z[k, j] = −(∂d/∂q_j) A₀[sample, k] / scale,   ∂c/∂T = 0
+        Row r covers the samples k of one pair in one window (``_CollisionWindows``):
 
-        (a position at a fixed normalized time does not depend on T)."""
+            c_r = (m − softmin_k d_k) / scale,
+            softmin_k d_k = d_min − σ log Σ_k exp(−(d_k − d_min)/σ)  ≤  min_k d_k,
+
+        σ = COLLISION_SOFTMIN_M, so c_r ≤ 0 keeps every sample of the window at least m
+        apart, and softmin ≥ min − σ log W: a row per window instead of per sample, for
+        the same sampling bound. With the weights w_k = exp(−(d_k − d_min)/σ) / Σ,
+
+            ∂c_r/∂z[i, j] = −Σ_k w_k (∂d_k/∂q_j) A₀[k, i] / scale,   ∂c_r/∂T = 0
+
+        (a position at a fixed normalized time does not depend on T); samples with
+        w_k < COLLISION_WEIGHT_FLOOR are left out of the sum."""
         basis = self._collision_basis[s]
         q = basis @ z
         d = self.collision.distance_values(q)
-        samples, pairs = self._collision_index[s]
+        windows = self._collision_index[s]
+        member_d = d[windows.sample, windows.pair]
+        d_min = np.minimum.reduceat(member_d, windows.starts)
+        excess = np.exp(-(member_d - d_min[windows.row]) / COLLISION_SOFTMIN_M)
+        total = np.add.reduceat(excess, windows.starts)
+        soft = d_min - COLLISION_SOFTMIN_M * np.log(total)
         margin = self.problem.options.collision_margin_m
-        value = (margin - d[samples, pairs]) / COLLISION_ROW_SCALE_M
-        sample, pair = samples[rows], pairs[rows]
-        grad = self.collision.jacobian(q, sample, pair)
-        d_z = -np.einsum('rj,rk->rkj', grad, basis[sample]) / COLLISION_ROW_SCALE_M
+        value = (margin - soft) / COLLISION_ROW_SCALE_M
+        weight = excess / total[windows.row]
+        take = np.flatnonzero(np.isin(windows.row, rows) &
+                              (weight >= COLLISION_WEIGHT_FLOOR))
+        sample, pair = windows.sample[take], windows.pair[take]
+        grad = self.collision.jacobian(q, sample, pair) * \
+            (-weight[take] / COLLISION_ROW_SCALE_M)[:, None]
+        d_z = np.zeros((len(rows), basis.shape[1], z.shape[1]))
+        np.add.at(d_z, np.searchsorted(rows, windows.row[take]),
+                  np.einsum('rj,rk->rkj', grad, basis[sample]))
         return value, np.hstack([d_z.reshape(len(rows), z.size), np.zeros((len(rows), 1))])
 
     # --- constraints on control points (convex hull) ----------------------------------
