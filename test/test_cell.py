@@ -609,3 +609,31 @@ def test_a_task_whose_rest_pose_changed_is_planned_again_from_the_new_one(cell):
     (dropped,) = unscheduled
     assert dropped.arrival is a1
     assert 'could not be planned from its home: infeasible' in dropped.reason
+
+
+def test_a_shared_bus_task_starts_from_the_energy_loss_optimum(cell):
+    """Its solve starts from the energy-loss motion (itself started from the time-optimal
+    one), whose shared-bus loss is at most its energy loss."""
+    class Recording(StretchedRuckig):
+        def __init__(self):
+            super().__init__()
+            self.requests = []
+
+        def plan(self, problem, warm):
+            self.requests.append((problem.objective, warm))
+            return super().plan(problem, warm)
+
+    planner = Recording()
+    s = CellScheduler(cell, Objective.ENERGY_LOSS_SHARED_BUS, Models(), planner)
+    s.add(_arrivals(cell)[0])
+    result = s.replan(now=-10.0)
+    assert result.tasks
+    objectives = [o for o, _ in planner.requests]
+    assert objectives[:3] == [Objective.TIME, Objective.ENERGY_LOSS,
+                              Objective.ENERGY_LOSS_SHARED_BUS]
+    _, loss_start = planner.requests[2]
+    assert loss_start is not None
+    robot = cell.robots[result.tasks[0].robot].robot.with_payload(
+        cell.payload_of(result.tasks[0].arrival))
+    shared = evaluate.cost(robot, Objective.ENERGY_LOSS_SHARED_BUS, loss_start.samples)
+    assert shared <= loss_start.cost + 1e-9

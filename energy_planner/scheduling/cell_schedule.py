@@ -560,7 +560,8 @@ class CellScheduler:
 
         Each solve starts from the time-optimal motion to its pick point, time-scaled
         (feasible, where the default initial guess of a four-sector motion often is not,
-        and a solution for another pick point is not either); each further solve moves
+        and a solution for another pick point is not either), or from a motion solved
+        from it (``_start``); each further solve moves
         the pick point to where the object is at the planned pick. A further solve that
         fails keeps the previous motion, with its pick offset reported.
         """
@@ -579,7 +580,7 @@ class CellScheduler:
             fastest = cell.task_problem(robot, Objective.TIME, from_home=from_home,
                                         arrival=arrival, pick=pick)
             try:
-                motion = self.planner.plan(problem, self.planner.plan(fastest, None))
+                motion = self.planner.plan(problem, self._start(problem, fastest))
             except PlanningFailed:
                 if kept is None:
                     raise
@@ -599,6 +600,20 @@ class CellScheduler:
                         motion, np.array([w.position for w in problem.waypoints]))
         self._realized[key] = task
         return task
+
+    def _start(self, problem: TrajectoryProblem, fastest: TrajectoryProblem) -> Motion:
+        """The motion a task's solve starts from: the time-optimal one; for the shared
+        DC bus, the energy-loss optimum started from it. A motion's shared-bus loss never
+        exceeds its energy loss (max(Σ_j p_j, 0) ≤ Σ_j max(p_j, 0)), so that start is
+        already as good as the energy-loss schedule's motion, where the time-scaled
+        start costs about 2.5× as much and a four-sector shared-bus solve from it often
+        ends at the budget near it (README, the cell demo)."""
+        start = self.planner.plan(fastest, None)
+        if self.objective is Objective.ENERGY_LOSS_SHARED_BUS:
+            start = self.planner.plan(dataclasses.replace(problem,
+                                                          objective=Objective.ENERGY_LOSS),
+                                      start)
+        return start
 
     # --- clearance between robots (module docstring, point 5) ----------------------------
 
