@@ -39,7 +39,8 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 
-from energy_planner.errors import ConfigError, EnergyPlannerError, InvalidRequestError
+from energy_planner.errors import (ConfigError, EnergyPlannerError, InfeasibleError,
+                                   InvalidRequestError)
 from energy_planner.geometry import attach_cell_obstacles
 from energy_planner.resources import config_dir, load_yaml_mapping, robot_config
 from energy_planner.robot import Payload, Robot, load_robot
@@ -47,15 +48,21 @@ from energy_planner.trajectory import ik
 from energy_planner.trajectory.objective import Objective
 from energy_planner.trajectory.problem import Duration, SolverOptions, TrajectoryProblem, Waypoint
 
+# The longest object id an arrival may carry [characters]: ids go into every Schedule,
+# log line and journal record.
+MAX_OBJECT_ID_LENGTH = 256
 
 
 @dataclass(frozen=True)
 class Conveyor:
-    """A straight belt: origin o, unit direction d (horizontal), speed v [m/s]."""
+    """A straight belt: origin o, unit direction d (horizontal), speed v [m/s], and its
+    width [m] (objects lie within ±width/2 of the center line; inf on conveyor 2, where
+    nothing is checked)."""
 
     origin: np.ndarray
     direction: np.ndarray
     speed: float = 0.0
+    width: float = math.inf
 
     @property
     def lateral(self) -> np.ndarray:
@@ -127,6 +134,10 @@ class Cell:
         commit_lead_s: Tasks that start sooner than this after a re-plan stay as planned.
         pick_tolerance_m: How far from the object the gripper may close (its capture
             range): a planned pick within this distance of the object is accepted.
+        max_object_mass_kg: The heaviest object any robot of the cell may carry [kg].
+        max_lead_s: How far ahead of now the scheduler plans [s]: an arrival whose
+            reference time, or earliest picking window, is later is refused
+            (``check_arrival``).
         demo_arrivals: (count, first belt coordinate, spacing) of the objects that are on
             conveyor 1 when the cell starts.
     """
@@ -143,6 +154,8 @@ class Cell:
     long_time_factor: float
     commit_lead_s: float
     pick_tolerance_m: float
+    max_object_mass_kg: float
+    max_lead_s: float
     demo_arrivals: tuple[int, float, float]
 
     def robot_index(self, name: str) -> int:
@@ -169,6 +182,70 @@ class Cell:
         if v == 0.0:
             return (-math.inf, math.inf) if a <= s0 <= b else None
         return t0 + (a - s0) / v, t0 + (b - s0) / v
+
+    def check_arrival(self, arrival: ObjectArrival, now: float) -> None:
+        """Refuse an arrival this cell cannot schedule at cell time ``now``, naming the
+        field as the ObjectArrival message does (``position.x`` is ``position[0]``,
+        ``position.y`` is ``position[1]``). What it lets through either gets a task or is
+        reported unschedulable with the reason (an object that has left every picking
+        area, one no robot can reach).
+
+        A window far ahead is refused rather than kept: the dynamic program's time grid
+        (``n_time_points`` points) spans the windows of every pending object, so a window
+        hours ahead would leave the others without a grid point in theirs, and make every
+        one of them unschedulable until it had passed.
+
+        Raises:
+            InvalidRequestError: a blank or overlong (> ``MAX_OBJECT_ID_LENGTH``
+                characters) ``object_id``; a non-finite ``position.x``, ``position.y`` or
+                ``reference_time``; a non-finite or negative ``mass``, or one above
+                ``max_object_mass_kg``; ``position.y`` off the belt (|y| >
+                conveyor_in.width / 2).
+            InfeasibleError: ``reference_time`` more than ``max_lead_s`` after ``now``;
+                ``position.x`` so far upstream that the object reaches no picking area
+                within ``max_lead_s`` of ``now``.
+        """
+        if not arrival.object_id.strip():
+            raise InvalidRequestError('object_id', 'must not be empty or blank')
+        if len(arrival.object_id) > MAX_OBJECT_ID_LENGTH:
+            raise InvalidRequestError('object_id', f'has {len(arrival.object_id)} '
+                                                   f'characters, at most '
+                                                   f'{MAX_OBJECT_ID_LENGTH} are allowed')
+        for name, value in (('position.x', arrival.position[0]),
+                            ('position.y', arrival.position[1]),
+                            ('reference_time', arrival.reference_time)):
+            if not math.isfinite(value):
+                raise InvalidRequestError(name, f'must be finite, got {value}')
+        if arrival.mass is not None:
+            if not (math.isfinite(arrival.mass) and arrival.mass >= 0.0):
+                raise InvalidRequestError('mass', f'must be finite and >= 0, got '
+                                                  f'{arrival.mass}')
+            if arrival.mass > self.max_object_mass_kg:
+                raise InvalidRequestError('mass', f'{arrival.mass:.6g} kg is more than a '
+                                                  f'robot of cell {self.cell_id!r} may '
+                                                  f'carry (max_object_mass_kg = '
+                                                  f'{self.max_object_mass_kg:g} kg)')
+        lateral, half_width = arrival.position[1], 0.5 * self.conveyor_in.width
+        if abs(lateral) > half_width:
+            raise InvalidRequestError('position.y', f'{lateral:.6g} m is off the belt: the '
+                                                    f'lateral offset must be within '
+                                                    f'±{half_width:g} m (conveyor_in.width / 2)')
+        ahead = arrival.reference_time - now
+        if ahead > self.max_lead_s:
+            raise InfeasibleError('reference_time', f'{ahead:.6g} s after now (cell clock '
+                                                    f'{now:.3f} s): the scheduler plans at '
+                                                    f'most scheduling.max_lead_s = '
+                                                    f'{self.max_lead_s:g} s ahead (is the '
+                                                    f'sender on the cell clock?)')
+        windows = [self.start_window(i, arrival) for i in range(len(self.robots))]
+        opens = min((w[0] for w in windows if w is not None), default=-math.inf)
+        if opens - now > self.max_lead_s:
+            raise InfeasibleError('position.x', f'{arrival.position[0]:.6g} m is so far '
+                                                f'upstream that the object reaches the '
+                                                f'first picking area {opens - now:.6g} s '
+                                                f'after now: the scheduler plans at most '
+                                                f'scheduling.max_lead_s = '
+                                                f'{self.max_lead_s:g} s ahead')
 
     def payload_of(self, arrival: ObjectArrival | None) -> Payload:
         if arrival is None or arrival.mass is None or arrival.mass == self.payload.mass:
@@ -281,7 +358,7 @@ def load_cell(name_or_path: str | Path) -> Cell:
     """
     path = cell_path(name_or_path)
     data = load_yaml_mapping(path, required=('cell_id', 'conveyor_in', 'conveyor_out',
-                                             'object', 'robots'))
+                                             'object', 'max_object_mass_kg', 'robots'))
     where = lambda key: f'{path}: {key}'   # noqa: E731
     try:
         return _parse_cell(data, path, where)
@@ -303,6 +380,10 @@ def _parse_cell(data, path: Path, where) -> Cell:
                                           'object.inertia_diag', where)))
     except InvalidRequestError as error:
         raise ConfigError(where('object'), error.reason) from None
+    max_mass = _number(data['max_object_mass_kg'], 'max_object_mass_kg', where)
+    if max_mass < payload.mass:
+        raise ConfigError(where('max_object_mass_kg'), f'must be >= object.mass '
+                                                       f'({payload.mass:g} kg), got {max_mass:g}')
     height = _number(data.get('approach_height', 0.15), 'approach_height', where)
     if height < 0.0:
         raise ConfigError(where('approach_height'), 'must be >= 0 (0: no waypoints above)')
@@ -319,6 +400,9 @@ def _parse_cell(data, path: Path, where) -> Cell:
     except (InvalidRequestError, TypeError) as error:
         raise ConfigError(where('planning'), str(error)) from None
     scheduling = _mapping(data.get('scheduling', {}), 'scheduling', where)
+    max_lead = _number(scheduling.get('max_lead_s', 600.0), 'scheduling.max_lead_s', where)
+    if max_lead <= 0.0:
+        raise ConfigError(where('scheduling.max_lead_s'), f'must be > 0, got {max_lead:g}')
     arrivals = _mapping(data.get('arrivals', {}), 'arrivals', where)
     robots_data = data['robots']
     if not isinstance(robots_data, list) or not robots_data:
@@ -335,6 +419,7 @@ def _parse_cell(data, path: Path, where) -> Cell:
                               where),
         pick_tolerance_m=_number(scheduling.get('pick_tolerance_m', 0.01),
                                  'scheduling.pick_tolerance_m', where),
+        max_object_mass_kg=max_mass, max_lead_s=max_lead,
         demo_arrivals=(int(_number(arrivals.get('count', 0), 'arrivals.count', where)),
                        _number(arrivals.get('first_position', 0.0), 'arrivals.first_position',
                                where),
@@ -389,7 +474,9 @@ def _robot(cell: Cell, entry, key: str, path: Path, where) -> CellRobot:
 
 
 def _conveyor(entry, key, where, *, moving: bool) -> Conveyor:
-    entry = _mapping(entry, key, where, ('origin', 'direction') + (('speed',) if moving else ()))
+    """Conveyor 1 (``moving``: its speed and width are required) or 2."""
+    entry = _mapping(entry, key, where, ('origin', 'direction') +
+                     (('speed', 'width') if moving else ()))
     origin = _vector(entry['origin'], 3, f'{key}.origin', where)
     direction = _vector(entry['direction'], 3, f'{key}.direction', where)
     if abs(direction[2]) > 1e-9 or np.linalg.norm(direction) < 1e-9:
@@ -397,7 +484,10 @@ def _conveyor(entry, key, where, *, moving: bool) -> Conveyor:
     speed = _number(entry.get('speed', 0.0), f'{key}.speed', where)
     if speed < 0.0:
         raise ConfigError(where(f'{key}.speed'), 'must be >= 0')
-    return Conveyor(origin, direction / np.linalg.norm(direction), speed)
+    width = _number(entry['width'], f'{key}.width', where) if moving else math.inf
+    if width <= 0.0:
+        raise ConfigError(where(f'{key}.width'), f'must be > 0, got {width:g}')
+    return Conveyor(origin, direction / np.linalg.norm(direction), speed, width)
 
 
 def _mapping(value, key, where, required=()) -> dict:

@@ -138,6 +138,11 @@ def _write_cell(tmp_path, change):
     (lambda d: d['planning'].update(stars=3), 'planning.stars'),
     (lambda d: d['conveyor_in'].update(speed=-1.0), 'conveyor_in.speed'),
     (lambda d: d['object'].update(mass='heavy'), 'object.mass'),
+    (lambda d: d.pop('max_object_mass_kg'), 'max_object_mass_kg'),
+    (lambda d: d.update(max_object_mass_kg=5.0), 'max_object_mass_kg'),   # < object.mass
+    (lambda d: d['conveyor_in'].pop('width'), 'conveyor_in.width'),
+    (lambda d: d['conveyor_in'].update(width=0.0), 'conveyor_in.width'),
+    (lambda d: d['scheduling'].update(max_lead_s=0.0), 'scheduling.max_lead_s'),
 ])
 def test_a_bad_cell_file_names_the_file_and_key(tmp_path, change, key):
     path = _write_cell(tmp_path, change)

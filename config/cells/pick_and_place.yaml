@@ -8,6 +8,7 @@ conveyor_in:                        # conveyor 1
   origin: [-1.0, 0.0, 0.30]         # belt coordinate s = 0, at grasp height [m]
   direction: [1.0, 0.0, 0.0]        # of travel, horizontal
   speed: 0.10                       # [m/s]
+  width: 0.40                       # [m]: ObjectArrival.position.y is within ±width/2
 conveyor_out:                       # conveyor 2 (drawn; each robot's place pose is on it)
   origin: [-1.0, 1.40, 0.30]
   direction: [1.0, 0.0, 0.0]
@@ -16,6 +17,7 @@ object:                             # every object; ObjectArrival.mass overrides
   mass: 8.0                         # [kg] (the UR10 carries 10 kg)
   center_of_mass: [0.0, 0.0, 0.10]  # in the tool frame [m]
   inertia_diag: [0.06, 0.06, 0.04]  # about the center of mass [kg m^2]
+max_object_mass_kg: 10.0            # the heaviest ObjectArrival.mass: the UR10's rated payload
 
 approach_height: 0.15               # the waypoints above the pick and place points [m]
 
@@ -47,6 +49,7 @@ scheduling:
   long_time_factor: 3.0             # T4 = factor * T2 of the cost models
   commit_lead_s: 1.0                # tasks starting sooner than this are not re-planned
   pick_tolerance_m: 0.01            # the gripper's capture range [m]
+  max_lead_s: 600.0                 # refuse arrivals reaching a picking area later [s]
 
 # The six objects of thesis 4.4, already on conveyor 1 in order when the cell starts:
 # what `make demo` sends as ObjectArrival messages (reference_time = the cell start).
