@@ -21,6 +21,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/TrajectoryPlan.msg"
   "msg/CostModel.msg"
   "msg/ObjectArrival.msg"
+  "msg/ArrivalError.msg"
   "msg/ScheduledTask.msg"
   "msg/Schedule.msg"
   "srv/PlanTrajectory.srv"

@@ -2,8 +2,9 @@
 
 "Latest state" topics (cost models, schedules, timelines) are reliable and
 transient_local, so that a node which starts later still receives what was published
-(nav2 latches its maps the same way). Event streams (object arrivals) are reliable with a
-queue deep enough for what a PLC bridge sends in a burst.
+(nav2 latches its maps the same way). Event streams (object arrivals and the errors the
+scheduler answers them with) are reliable with a queue deep enough for what a PLC bridge
+sends in a burst.
 """
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
@@ -21,3 +22,9 @@ LATEST = QoSProfile(reliability=ReliabilityPolicy.RELIABLE,
 ARRIVALS = QoSProfile(reliability=ReliabilityPolicy.RELIABLE,
                       durability=DurabilityPolicy.VOLATILE,
                       history=HistoryPolicy.KEEP_ALL)
+
+# Refused arrivals: one per bad ObjectArrival, so as deep as the burst a bridge may send
+# (the scheduler takes 1000 at once without loss; test_cell_nodes.py).
+ARRIVAL_ERRORS = QoSProfile(reliability=ReliabilityPolicy.RELIABLE,
+                            durability=DurabilityPolicy.VOLATILE,
+                            history=HistoryPolicy.KEEP_LAST, depth=1000)

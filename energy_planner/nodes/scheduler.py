@@ -12,17 +12,27 @@ torques) and the whole Schedule on ``schedule``; both reliable and transient_loc
 The cell clock is this node's ROS clock in seconds; ObjectArrival.reference_time is on it.
 Accepted arrivals and started tasks are journaled (``scheduling.cell_journal``): a
 restarted scheduler resumes them and re-plans the rest, so a PLC bridge resends nothing.
-An arrival with a bad field is refused with a log line naming the field; duplicate and
-missing sequence numbers are reported on the Schedule; an object no robot can take in
-time is reported as UNSCHEDULABLE with the reason.
+
+A refused arrival gets an ArrivalError on ``arrival_errors`` at once (reliable, deep
+enough for a burst), with the error code and the field (``arrival_from_msg``,
+``Cell.check_arrival``): INVALID_REQUEST for a malformed field, a sequence number already
+taken (also reported on the Schedule as a duplicate) or more than ``MAX_SEQUENCE_GAP``
+ahead of the highest one taken; INFEASIBLE for a reference time or a picking window
+beyond the cell's planning horizon (``scheduling.max_lead_s``); INTERNAL if taking it
+failed (the node keeps taking arrivals). Missing sequence numbers are reported on the
+Schedule; an object no robot can take in time (one that has left every picking area, or
+whose task cannot be planned) is reported there as UNSCHEDULABLE with the reason.
 """
 from __future__ import annotations
 
+import collections
 import math
 import threading
 
 from builtin_interfaces.msg import Time
 from energy_planner_msgs.action import BuildCostModel
+from energy_planner_msgs.msg import ArrivalError as ArrivalErrorMsg
+from energy_planner_msgs.msg import ErrorCode
 from energy_planner_msgs.msg import ObjectArrival as ObjectArrivalMsg
 from energy_planner_msgs.msg import Schedule as ScheduleMsg
 from energy_planner_msgs.msg import ScheduledTask as ScheduledTaskMsg
@@ -32,7 +42,7 @@ from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.node import Node
 from trajectory_msgs.msg import JointTrajectory
 
-from energy_planner.cell import ObjectArrival, load_cell
+from energy_planner.cell import Cell, ObjectArrival, load_cell
 from energy_planner.errors import EnergyPlannerError, InvalidRequestError
 from energy_planner.nodes import conversions, qos, runtime
 from energy_planner.nodes.cost_model import Canceled, WorkerPool, _wait
@@ -42,6 +52,12 @@ from energy_planner.scheduling.cell_schedule import (CellSchedule, CellScheduler
                                                      PlanningFailed)
 from energy_planner.trajectory import evaluate
 from energy_planner.trajectory.objective import Objective
+
+# At most this many sequence numbers may be missing before an arrival: the scheduler
+# remembers every missing one and reports it on every Schedule, so a jump from 5 to 2^63
+# would exhaust the memory (a jump of 10^7 takes 1.2 GB), and again on every restart
+# from the journal.
+MAX_SEQUENCE_GAP = 10_000
 
 
 class RosModels:
@@ -152,6 +168,14 @@ class SchedulerNode(Node):
         self.timeline_publishers = {
             r.name: self.create_publisher(JointTrajectory, f'{r.name}/joint_trajectory',
                                           qos.LATEST) for r in self.cell.robots}
+        self.error_publisher = self.create_publisher(ArrivalErrorMsg, 'arrival_errors',
+                                                     qos.ARRIVAL_ERRORS)
+        # Checked arrivals waiting for the core (busy for the whole of a re-plan), the
+        # object id of every sequence number taken and the highest one: kept by the
+        # arrivals callback, so that it answers at once.
+        self._inbox = collections.deque()
+        self._taken = {seq: a.object_id for seq, a in self.core.arrivals.items()}
+        self._highest_sequence = max(self._taken, default=None)
         # The node's default (mutually exclusive) group: arrivals are taken one at a
         # time, in the order they came.
         self.create_subscription(ObjectArrivalMsg, 'object_arrivals', self._on_arrival,
@@ -182,17 +206,64 @@ class SchedulerNode(Node):
     # --- arrivals ----------------------------------------------------------------------------
 
     def _on_arrival(self, msg: ObjectArrivalMsg):
+        """Check one arrival and queue it for the core, or refuse it on ``arrival_errors``
+        at once. Never raises, and never waits for a re-plan to end."""
         try:
-            arrival = arrival_from_msg(msg)
-        except InvalidRequestError as error:
-            self.get_logger().error(f'object_arrivals: refused sequence {msg.sequence}: '
-                                    f'{error}')
+            arrival = arrival_from_msg(msg, self.cell, self.now_s())
+            owner = self._taken.get(arrival.sequence)
+            if owner is None:
+                check_sequence_gap(arrival.sequence, self._highest_sequence)
+        except EnergyPlannerError as error:
+            self._refuse(msg.sequence, msg.object_id, conversions.error_code(error),
+                         error.field, str(error))
             return
-        with self._lock:
-            warning = self.core.add(arrival)
-        if warning:
-            self.get_logger().warning(f'object_arrivals: {warning}')
+        if owner is None:
+            self._taken[arrival.sequence] = arrival.object_id
+            self._highest_sequence = arrival.sequence if self._highest_sequence is None \
+                else max(self._highest_sequence, arrival.sequence)
+        # A duplicate too: the core reports it on the Schedule (duplicate_sequences).
+        self._inbox.append((arrival, owner is not None))
+        if owner is not None:
+            error = InvalidRequestError('sequence', f'{arrival.sequence} is taken by the '
+                                                    f'accepted object {owner!r}: ignored')
+            self._refuse(msg.sequence, msg.object_id, ErrorCode.INVALID_REQUEST,
+                         error.field, str(error))
+        if self._lock.acquire(blocking=False):   # else the re-planning thread takes it next
+            try:
+                self._take_arrivals()
+            finally:
+                self._lock.release()
         self._wake.set()
+
+    def _take_arrivals(self):
+        """Hand the queued arrivals to the core (which journals them); the caller holds
+        the lock. An arrival the core fails to take is refused as INTERNAL and its
+        sequence number freed for a resend (a duplicate of it, already refused, is
+        dropped)."""
+        while self._inbox:
+            arrival, duplicate = self._inbox.popleft()
+            if duplicate and arrival.sequence not in self.core.arrivals:
+                continue
+            try:
+                warning = self.core.add(arrival)
+            except Exception as error:   # e.g. a journal write failed: the rest are taken
+                if arrival.sequence not in self.core.arrivals:
+                    self._taken.pop(arrival.sequence, None)
+                self._refuse(arrival.sequence, arrival.object_id, ErrorCode.INTERNAL, '',
+                             f'the scheduler failed to take the arrival: {error!r}')
+                continue
+            if warning:
+                self.get_logger().warning(f'object_arrivals: {warning}')
+
+    def _refuse(self, sequence: int, object_id: str, code: int, field: str, message: str):
+        """Publish the ArrivalError of a refused arrival and log it."""
+        error = ArrivalErrorMsg(sequence=sequence, object_id=object_id, field=field,
+                                message=message)
+        error.header.stamp = self.get_clock().now().to_msg()
+        error.error_code.value = code
+        self.error_publisher.publish(error)
+        self.get_logger().error(f'object_arrivals: refused sequence {sequence} (object '
+                                f'{object_id[:64]!r}): {message}')
 
     def _run(self):
         while self.context.ok() and not self._stopping:
@@ -203,6 +274,7 @@ class SchedulerNode(Node):
             self._wake.clear()
             try:
                 with self._lock:
+                    self._take_arrivals()
                     result = self.core.replan(self.now_s())
             except (PlanningFailed, EnergyPlannerError) as error:
                 self.get_logger().error(f're-planning failed: {error}')
@@ -241,17 +313,42 @@ def _stamp(seconds: float) -> Time:
     return Time(sec=nanoseconds // 1_000_000_000, nanosec=nanoseconds % 1_000_000_000)
 
 
-def arrival_from_msg(msg: ObjectArrivalMsg) -> ObjectArrival:
-    """Raises InvalidRequestError naming the bad field."""
-    if not msg.object_id:
-        raise InvalidRequestError('object_id', 'must not be empty')
-    position = (msg.position.x, msg.position.y)
-    if not all(math.isfinite(v) for v in position):
-        raise InvalidRequestError('position', 'must be finite')
-    if not (math.isfinite(msg.mass) and msg.mass >= 0.0):
-        raise InvalidRequestError('mass', 'must be finite and >= 0 (0: the cell default)')
-    return ObjectArrival(msg.object_id, int(msg.sequence), _seconds(msg.reference_time),
-                         position, msg.mass or None)
+def arrival_from_msg(msg: ObjectArrivalMsg, cell: Cell, now_s: float) -> ObjectArrival:
+    """The core's arrival of ``msg`` (a mass of 0: the cell's object), checked by
+    ``cell.check_arrival`` at cell time ``now_s``, and for what the core does not keep:
+    ``reference_time.nanosec`` < 1e9, and ``position.z`` = 0 within the gripper's capture
+    range (``pick_tolerance_m``), since the cell grasps every object at conveyor 1's
+    grasp height.
+
+    Raises:
+        InvalidRequestError, InfeasibleError: naming the field of ``msg``.
+    """
+    nanosec = msg.reference_time.nanosec
+    if nanosec >= 1_000_000_000:
+        raise InvalidRequestError('reference_time.nanosec', f'must be < 1e9, got {nanosec}')
+    z = msg.position.z
+    if not math.isfinite(z):
+        raise InvalidRequestError('position.z', f'must be finite, got {z}')
+    if abs(z) > cell.pick_tolerance_m:
+        raise InvalidRequestError('position.z', f'{z:.6g} m: the cell grasps every object at '
+                                                f'the belt\'s grasp height, z = 0 within the '
+                                                f'gripper\'s capture range '
+                                                f'(pick_tolerance_m = '
+                                                f'{cell.pick_tolerance_m:g} m)')
+    arrival = ObjectArrival(msg.object_id, int(msg.sequence), _seconds(msg.reference_time),
+                            (msg.position.x, msg.position.y), msg.mass or None)
+    cell.check_arrival(arrival, now_s)
+    return arrival
+
+
+def check_sequence_gap(sequence: int, highest: int | None) -> None:
+    """Raises InvalidRequestError ('sequence') if more than ``MAX_SEQUENCE_GAP`` numbers
+    would be missing between ``highest`` (the highest one taken; None: none yet) and
+    ``sequence``."""
+    if highest is not None and sequence - highest - 1 > MAX_SEQUENCE_GAP:
+        raise InvalidRequestError('sequence', f'{sequence} is {sequence - highest - 1} past '
+                                              f'the next one expected ({highest + 1}); at '
+                                              f'most {MAX_SEQUENCE_GAP} may be missing')
 
 
 def schedule_to_msg(result: CellSchedule, cell, now_s: float) -> ScheduleMsg:
