@@ -1,7 +1,7 @@
 """Benchmark of the collision clearance (issue 7) on the reference problems P1–P7.
 
-Every problem with default ``SolverOptions`` twice: collisions off (the default) and on
-(the shipped UR10 capsule model, margin ``DEFAULT_COLLISION_MARGIN_M``; the reference
+Every problem with default ``SolverOptions`` twice: collisions off and on (the default
+for a robot with a model; here the shipped UR10 capsule model, margin ``DEFAULT_COLLISION_MARGIN_M``; the reference
 problems have no obstacles, so these are the self-collision pairs): the referee's cost,
 the solve time and the minimum clearance by the dense check of ``optimizer.check_clearance``
 (for the plans without constraints, too). Then:
@@ -10,8 +10,8 @@ the solve time and the minimum clearance by the dense check of ``optimizer.check
   collisions on and ``STARTS`` without (where one happens to clear); target: the default
   P1 plan with collisions on costs at most 10% more;
 * a task of the pick-and-place cell (robot 1, from home, energy loss, free duration,
-  the cell's options): off, and on (against the cell's obstacles: both conveyors, the
-  other robot's base, and the self pairs) with a budget of ``CELL_BUDGET_S``;
+  the cell's options and budget): on as shipped (against the cell's obstacles: both
+  conveyors, the other robot's base, and the self pairs), and off;
 * the cost of one evaluation (objective, every row, working-set Jacobian) with and
   without the clearance rows, at P1's initial guess;
 * distances: coal through ``pinocchio.computeDistances`` against the closed-form
@@ -55,10 +55,9 @@ QUICK_STARTS = 3
 REFERENCE_PROBLEM = 'P1-effort-fixed'
 P1_TARGET = 0.10                      # relative cost over the best collision-free reference
 EVALUATION_REPEATS = 20
-CELL_BUDGET_S = 150.0                 # the cell task with clearance (the cell's own: off)
 DISTANCE_SAMPLES = 500
-OFF = SolverOptions()
-ON = SolverOptions(check_collisions=True)
+OFF = SolverOptions(check_collisions=False)
+ON = SolverOptions()
 
 
 def problems(problem_file) -> dict:
@@ -109,11 +108,12 @@ def _reference(bare, checked, starts: int) -> dict:
 
 def _cell_task() -> dict:
     cell = load_cell('pick_and_place')
-    problem = cell.task_problem(0, Objective.ENERGY_LOSS, from_home=True)
-    checked = dataclasses.replace(problem, options=dataclasses.replace(
-        problem.options, check_collisions=True, time_budget_s=CELL_BUDGET_S))
-    return {'off': _record(plan(problem), checked), 'on': _record(plan(checked), checked),
-            'obstacles': [o.name for o in problem.robot.collision.obstacles]}
+    checked = cell.task_problem(0, Objective.ENERGY_LOSS, from_home=True)
+    bare = dataclasses.replace(checked, options=dataclasses.replace(
+        checked.options, check_collisions=False))
+    return {'off': _record(plan(bare), checked), 'on': _record(plan(checked), checked),
+            'obstacles': [o.name for o in checked.robot.collision.obstacles],
+            'options': dataclasses.asdict(checked.options)}
 
 
 def _evaluation_time(bare, checked) -> dict:
@@ -271,16 +271,18 @@ def markdown(data) -> str:
         '## Collision clearance (issue 7)', '',
         common.machine_line(data['machine']), '',
         f'The reference problems with the shipped UR10 capsule model (self pairs; the problems '
-        f'have no obstacles), margin {margin:g} m, default options otherwise; "off" is the '
-        f'default plan, whose clearance the same dense check measures. Clearance: the '
-        f'minimum signed distance of a checked pair [m] (negative: capsules overlap).', '',
+        f'have no obstacles), margin {margin:g} m, default options otherwise (collisions are '
+        f'on by default for a robot with a model); "off" is the plan without the clearance '
+        f'rows, whose clearance the same dense check measures. Clearance: the minimum signed '
+        f'distance of a checked pair [m] (negative: capsules overlap).', '',
         common.table(['problem', 'cost off', 'solve off [s]', 'clearance off', 'closest off',
                       'status on', 'cost on', 'change', 'solve on [s]', 'clearance on',
                       'closest on', 'stop off / on'], rows), '',
         f'The cell task ({", ".join(cell["obstacles"])} and the self pairs) uses the cell\'s '
-        f'options (2 interior control points, 10 quadrature points, 4 sectors). '
-        f'"time budget reached" marks a plan that is the best feasible point when the '
-        f'budget ran out (10 s; the cell task: its own off, {CELL_BUDGET_S:g} s on).', '',
+        f'options ({cell["options"]["interior_control_points"]} interior control points, '
+        f'{cell["options"]["quadrature_points"]} quadrature points, 4 sectors, budget '
+        f'{cell["options"]["time_budget_s"]:g} s). "time budget reached" marks a plan that is '
+        f'the best feasible point when the budget ran out (10 s; the cell task: its own).', '',
         f'P1 reference (cheapest plan clearing the margin among {reference["starts"]} starts '
         f'with and {reference["starts"]} without the clearance rows): '
         f'{common.fmt(reference["cost"], 6)} (from the run with collisions '

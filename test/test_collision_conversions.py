@@ -77,5 +77,6 @@ def test_the_plan_reports_its_clearance(ur10):
     unchecked = plan(TrajectoryProblem(ur10, (Waypoint(A), Waypoint(B)),
                                        duration=Duration.given(2.0),
                                        options=SolverOptions(interior_control_points=3,
-                                                             quadrature_points=10)))
+                                                             quadrature_points=10,
+                                                             check_collisions=False)))
     assert math.isnan(conversions.plan_to_msg(unchecked, 0.05, None).constraints.min_clearance_m)

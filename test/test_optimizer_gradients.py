@@ -39,8 +39,11 @@ def random_problem(robot, seed):
     waypoints.append(goal)
     duration = [Duration.given(3.5), Duration.free(), Duration.bounded(2.0, 5.0)][seed % 3 if
                                                                                      via else 0]
+    # The clearance rows' Jacobian has its own test (test_collision.py); here the rows of
+    # the dynamics and the hull.
     options = SolverOptions(interior_control_points=int(rng.integers(2, 6)),
-                            quadrature_points=int(rng.integers(8, 20)))
+                            quadrature_points=int(rng.integers(8, 20)),
+                            check_collisions=False)
     return TrajectoryProblem(robot, tuple(waypoints), objective, duration, options), rng
 
 

@@ -10,7 +10,7 @@ import pytest
 
 from energy_planner.errors import InvalidRequestError
 from energy_planner.trajectory.objective import Objective
-from energy_planner.trajectory.optimizer import plan
+from energy_planner.trajectory.optimizer import check, plan
 from energy_planner.trajectory.problem import Duration, SolverOptions, TrajectoryProblem, Waypoint
 from energy_planner.trajectory.result import Status
 from energy_planner.trajectory.solver_process import (CANCEL_GRACE_S, SolverPool,
@@ -73,6 +73,23 @@ def test_a_plan_whose_iteration_outlasts_its_budget_is_stopped_in_time(pool, ur1
     if result.status is Status.TIMEOUT:
         assert 'time budget' in result.message and result.trajectory is None
     assert pool.plan(small(ur10)).success        # a fresh child took over
+
+
+def test_a_stopped_plan_ends_at_its_best_reported_point_checked(pool, ur10):
+    """Its first evaluation (the initial guess, feasible) comes after about 0.5 s, the
+    next one after the first iteration, about 10 s later (in process the plan answered
+    after 10.3 s), beyond the hard stop."""
+    problem = TrajectoryProblem(ur10, (rest(A), rest(B)), Objective.EFFORT,
+                                Duration.given(4.0),
+                                SolverOptions(interior_control_points=64,
+                                              quadrature_points=200, time_budget_s=1.0))
+    started = time.monotonic()
+    result = pool.plan(problem)
+    assert time.monotonic() - started <= hard_stop_s(1.0) + SLACK_S
+    assert result.status is Status.SUCCESS, result.message
+    assert 'ended' in result.termination and result.trajectory is not None
+    assert result.limits.within(1e-3) and result.iterations >= 1
+    assert result.cost == pytest.approx(check(problem, problem.layout, result.decision)[1])
 
 
 def test_a_cancel_stops_a_plan_within_the_grace(pool, ur10):

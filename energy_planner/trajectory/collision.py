@@ -31,7 +31,8 @@ Sampling at v_max Δt ≤ 2m (``samples_per_sector``, the margin m as the slack)
 no pair can come into contact between samples, even at the velocity limits; a slower pair
 p is sampled at every stride_p = ⌊v_max / v_p⌋-th of those samples (v_p stride_p Δt ≤ 2m
 still). The dense check of a plan then verifies the full margin on a grid four times as
-fine.
+fine as the same bound at the plan's own joint speeds (``point_speed``; the convex hull of
+its velocity control points bounds them).
 """
 from __future__ import annotations
 
@@ -130,7 +131,9 @@ class CollisionGeometry:
         for j in range(1, model.njoints):
             for k in model.supports[j][1:]:
                 self._support[j, model.idx_vs[k]] = True
-        self.pair_speed = self._speed_bounds(robot, collision.capsules)
+        # pair_speed = lever @ q̇_max: v_p of the module docstring, linear in the speeds.
+        self._lever = self._levers(collision.capsules)
+        self.pair_speed = self._lever @ robot.limits.velocity
         self.max_point_speed = float(self.pair_speed.max(initial=0.0))
         # Pair p needs a sample every v_max / v_p of the grid the fastest pair needs.
         self.strides = np.maximum(np.floor(self.max_point_speed /
@@ -189,12 +192,11 @@ class CollisionGeometry:
             out += sign * grad * self._support[self._pair_joints[pair, side]]
         return out
 
-    def _speed_bounds(self, robot, capsules) -> np.ndarray:
-        """v_pair, shape (P,): the largest relative point speed of each pair at the
-        velocity limits (module docstring), Σ_k q̇_max,k ρ_k over the joints between its
-        two bodies."""
+    def _levers(self, capsules) -> np.ndarray:
+        """ρ per pair and velocity column, shape (P, nv): v_p = Σ_k q̇_k ρ_pk bounds the
+        relative point speed of pair p at joint speeds q̇ (module docstring), over the
+        joints between its two bodies."""
         model = self.model
-        speed = robot.limits.velocity
         reach = np.array([np.linalg.norm(model.jointPlacements[j].translation)
                           for j in range(model.njoints)])
 
@@ -215,22 +217,27 @@ class CollisionGeometry:
             below = chain(j)
             return sum(reach[m] for m in below[:below.index(k)]) + tip + c.radius
 
-        def part(capsule_index, other_chain):
-            j = self.joints[capsule_index]
-            if j == 0:
-                return 0.0
-            return sum(speed[model.idx_vs[k]] * lever(capsule_index, k)
-                       for k in chain(j) if k not in other_chain)
-
-        bounds = []
-        for i, j in self.pairs:
+        levers = np.zeros((self.n_pairs, model.nv))
+        for p, (i, j) in enumerate(self.pairs):
             ci, cj = chain(self.joints[i]), chain(self.joints[j])
-            bounds.append(part(i, cj) + (part(j, ci) if j < len(capsules) else 0.0))
-        return np.array(bounds)
+            for capsule, other in ((i, cj), (j, ci)):
+                if capsule >= len(capsules) or self.joints[capsule] == 0:
+                    continue        # an obstacle, or a capsule fixed to the base
+                for k in chain(self.joints[capsule]):
+                    if k not in other:
+                        levers[p, model.idx_vs[k]] += lever(capsule, k)
+        return levers
 
-    def samples_per_sector(self, duration: float, margin: float) -> int:
-        """Uniform samples over ``duration`` s with v_max Δt ≤ 2 ``margin``."""
-        return max(int(math.ceil(duration * self.max_point_speed / (2.0 * margin))) + 1, 2)
+    def point_speed(self, joint_speed: np.ndarray) -> float:
+        """max_p v_p at joint speeds ``joint_speed`` (nv,) [m/s]."""
+        return float((self._lever @ np.abs(joint_speed)).max(initial=0.0))
+
+    def samples_per_sector(self, duration: float, margin: float,
+                           speed: float | None = None) -> int:
+        """Uniform samples over ``duration`` s with v Δt ≤ 2 ``margin``, v = ``speed``
+        (default v_max, at the velocity limits)."""
+        v = self.max_point_speed if speed is None else speed
+        return max(int(math.ceil(duration * v / (2.0 * margin))) + 1, 2)
 
     def clearance(self, q: np.ndarray, t: np.ndarray | None = None) -> Clearance:
         """The minimum distance over samples ``q`` (N, dof) and every pair."""

@@ -93,6 +93,11 @@ COLLISION_RESTART_M = 0.01
 # times finer than the collision samples' bound (and never coarser than the referee's).
 CLEARANCE_TOLERANCE_M = 1e-4
 CLEARANCE_CHECK_FACTOR = 4
+# Uniform collision samples per sector at most: the sampling bound at the velocity limits
+# asks for 3,116 per 10 s of a UR10 sector at a 2 cm margin, and a long sector (a cost
+# model's T4 of minutes) would need millions. Beyond it the rows are sparser than the
+# bound; the dense check, at the trajectory's own speeds, still decides.
+MAX_COLLISION_SAMPLES = 4000
 REFINEMENT_CLEARANCE_POINTS = 6
 
 
@@ -104,6 +109,12 @@ class Progress:
     cost: float                # the optimizer's objective at the current iterate
     max_violation: float       # largest constraint violation there (scaled units)
     elapsed_s: float
+    x: np.ndarray | None = None     # the iterate
+
+    @property
+    def feasible(self) -> bool:
+        """Every row of the optimizer holds at the iterate (FEASIBILITY_TOLERANCE)."""
+        return self.max_violation <= FEASIBILITY_TOLERANCE
 
 
 class Canceled(Exception):
@@ -228,8 +239,8 @@ class TrajectoryOptimizer:
             collision_points = [(0, np.zeros(0)) for _ in range(n_sectors)]
         elif collision_points is None:
             durations = self.layout.durations(self.layout.initial_guess())
-            collision_points = [(self.collision.samples_per_sector(
-                T, problem.options.collision_margin_m), np.zeros(0)) for T in durations]
+            collision_points = [(_collision_samples(self.collision, T, problem),
+                                 np.zeros(0)) for T in durations]
         self.collision_points = [(int(n), np.asarray(extra, dtype=float))
                                  for n, extra in collision_points]
         self._collision_basis, self._collision_index = [], []
@@ -746,7 +757,7 @@ class TrajectoryOptimizer:
             last['x'] = x
             if feedback is not None:
                 feedback(Progress(counter[0], ev.cost, self.max_violation(x),
-                                  time.monotonic() - started))
+                                  time.monotonic() - started, x.copy()))
             if grad.size:
                 grad[:] = transform.T @ ev.gradient / scale
             return ev.cost / scale
@@ -823,19 +834,9 @@ def plan(problem: TrajectoryProblem, *, initial=None,
     deadline = started + problem.options.time_budget_s
     counter = [0]
 
-    def finish(status, message, x, termination, trajectory=None, checked=None):
-        cost, limits, boundary, clearance = float('nan'), None, float('nan'), None
-        if checked is not None:
-            trajectory, cost, limits, boundary, clearance = checked
-        log.debug('plan: %s after %d evaluations in %.3f s (%s), cost %.6g', status.value,
-                  counter[0], time.monotonic() - started, termination, cost)
-        return PlanResult(status=status, message=message, trajectory=trajectory, cost=cost,
-                          objective=problem.objective,
-                          solve_time_s=time.monotonic() - started, iterations=counter[0],
-                          termination=termination, limits=limits, boundary_error=boundary,
-                          robot=problem.robot, decision=x, clearance=clearance,
-                          collision_margin_m=problem.options.collision_margin_m
-                          if problem.checks_collisions else None)
+    def finish(status, message, x, termination, checked=None):
+        return _result(problem, status, message, x, termination, checked,
+                       time.monotonic() - started, counter[0])
 
     try:
         optimizer = TrajectoryOptimizer(problem)
@@ -884,22 +885,55 @@ def plan(problem: TrajectoryProblem, *, initial=None,
     if termination == 'canceled' and best is None:
         return finish(Status.CANCELED, 'canceled; the best feasible point so far is attached',
                       x, termination, checked=checked)
+    status, message = _verdict(problem, checked, termination)
+    if status is Status.SUCCESS and termination == 'canceled':
+        status, message = Status.CANCELED, 'canceled; the best feasible point so far is attached'
+    return finish(status, message, x, termination, checked=checked)
+
+
+def result_at(problem: TrajectoryProblem, x: np.ndarray, termination: str,
+              solve_time_s: float, iterations: int) -> PlanResult:
+    """The result of a plan that ended at x without ``plan`` finishing it (a solver
+    process stopped at its hard limit, ``solver_process``): x through the same
+    independent checks as every plan."""
+    checked = check(problem, problem.layout, x)
+    checked += (check_clearance(problem, checked[0]),)
+    status, message = _verdict(problem, checked, termination)
+    return _result(problem, status, message, x, termination, checked, solve_time_s,
+                   iterations)
+
+
+def _verdict(problem: TrajectoryProblem, checked, termination: str) -> tuple[Status, str]:
+    """SUCCESS (message: the termination) when the checked point holds every limit and
+    clearance, else INFEASIBLE saying which."""
     if not checked[2].within(LIMIT_TOLERANCE):
-        return finish(Status.INFEASIBLE,
-                      f'the best trajectory found violates a limit by the independent check '
-                      f'(worst ratio {checked[2].worst():.4f})', x, termination,
-                      checked=checked)
+        return Status.INFEASIBLE, (f'the best trajectory found violates a limit by the '
+                                   f'independent check (worst ratio {checked[2].worst():.4f})')
     if not _acceptable(problem, checked):
         c = checked[4]
-        return finish(Status.INFEASIBLE,
-                      f'the best trajectory found brings {c.pair[0]} and {c.pair[1]} within '
-                      f'{c.distance:.4g} m at t = {c.time:.4g} s (margin '
-                      f'{problem.options.collision_margin_m:g} m) by the independent check',
-                      x, termination, checked=checked)
-    if termination == 'canceled':
-        return finish(Status.CANCELED, 'canceled; the best feasible point so far is attached',
-                      x, termination, checked=checked)
-    return finish(Status.SUCCESS, termination, x, termination, checked=checked)
+        return Status.INFEASIBLE, (
+            f'the best trajectory found brings {c.pair[0]} and {c.pair[1]} within '
+            f'{c.distance:.4g} m at t = {c.time:.4g} s (margin '
+            f'{problem.options.collision_margin_m:g} m) by the independent check')
+    return Status.SUCCESS, termination
+
+
+def _result(problem, status, message, x, termination, checked, solve_time_s,
+            iterations) -> PlanResult:
+    """A PlanResult; ``checked``: (trajectory, cost, limits, boundary error, clearance) of
+    x, or None."""
+    trajectory, cost, limits, boundary, clearance = None, float('nan'), None, float('nan'), None
+    if checked is not None:
+        trajectory, cost, limits, boundary, clearance = checked
+    log.debug('plan: %s after %d evaluations in %.3f s (%s), cost %.6g', status.value,
+              iterations, solve_time_s, termination, cost)
+    return PlanResult(status=status, message=message, trajectory=trajectory, cost=cost,
+                      objective=problem.objective, solve_time_s=solve_time_s,
+                      iterations=iterations, termination=termination, limits=limits,
+                      boundary_error=boundary, robot=problem.robot, decision=x,
+                      clearance=clearance,
+                      collision_margin_m=problem.options.collision_margin_m
+                      if problem.checks_collisions else None)
 
 
 def _acceptable(problem: TrajectoryProblem, checked) -> bool:
@@ -976,17 +1010,31 @@ def check(problem: TrajectoryProblem, layout, x: np.ndarray):
     return trajectory, cost, limits, max(errors)
 
 
+def _collision_samples(geometry: CollisionGeometry, duration: float,
+                       problem: TrajectoryProblem) -> int:
+    """Uniform collision samples of a sector: the sampling bound at the velocity limits
+    (``CollisionGeometry.samples_per_sector``), at most MAX_COLLISION_SAMPLES."""
+    return min(geometry.samples_per_sector(duration, problem.options.collision_margin_m),
+               MAX_COLLISION_SAMPLES)
+
+
 def check_clearance(problem: TrajectoryProblem, trajectory: PlannedTrajectory,
                     geometry: CollisionGeometry | None = None) -> Clearance | None:
     """The independent clearance check of a trajectory: the minimum distance of every
     checked pair on a uniform grid CLEARANCE_CHECK_FACTOR times finer than the sampling
-    bound of ``collision`` (v_max Δt ≤ 2m / factor) and at least as fine as the referee's;
-    None where collisions are not checked."""
+    bound at the trajectory's own joint speeds (v Δt ≤ 2m / factor, v the largest point
+    speed at |q̇_j| ≤ the largest velocity control point of joint j over the sectors: the
+    convex hull bounds q̇) and at least as fine as the referee's; None where collisions
+    are not checked."""
     if not problem.checks_collisions:
         return None
     geometry = geometry or CollisionGeometry(problem.robot, problem.obstacles)
+    velocity = problem.spline.hull_matrix(1)
+    speed = np.max([np.abs(velocity @ z).max(axis=0) / T
+                    for z, T in zip(trajectory.reduced, trajectory.durations)], axis=0)
     n = max(evaluate.REFEREE_SAMPLES, CLEARANCE_CHECK_FACTOR * geometry.samples_per_sector(
-        trajectory.duration, problem.options.collision_margin_m))
+        trajectory.duration, problem.options.collision_margin_m,
+        geometry.point_speed(speed)))
     t = evaluate.uniform_grid(trajectory.duration, n)
     return geometry.clearance(trajectory.sample(t).q, t)
 
@@ -1000,7 +1048,7 @@ def _refined_collision_points(optimizer: TrajectoryOptimizer, trajectory: Planne
     refined = []
     for s, (n, extra) in enumerate(optimizer.collision_points):
         T = trajectory.durations[s]
-        n = max(n, geometry.samples_per_sector(T, margin))
+        n = max(n, _collision_samples(geometry, T, optimizer.problem))
         grid = np.linspace(0.0, 1.0, CLEARANCE_CHECK_FACTOR * n)
         samples = trajectory.sample(trajectory.waypoint_times[s] + grid * T)
         closest = geometry.distance_values(samples.q).min(axis=1)

@@ -118,7 +118,9 @@ class SolverOptions:
             the plain control polygon of thesis eq. 3.2.9.
         check_collisions: Keep every checked pair of the robot's collision model (and
             the problem's obstacles) at least ``collision_margin_m`` apart
-            (``trajectory.collision``); without effect for a robot without a model.
+            (``trajectory.collision``). On by default: a plan that collides is worse than
+            none. Without effect for a robot without a model (e.g. one built from the
+            limits and motors of a problem file).
         collision_margin_m: The clearance margin m [m], in (0, 1].
     """
 
@@ -128,7 +130,7 @@ class SolverOptions:
     smoothing_w: float = 0.05
     starts: int = 1
     hull_refinement: int = DEFAULT_HULL_REFINEMENT
-    check_collisions: bool = False
+    check_collisions: bool = True
     collision_margin_m: float = DEFAULT_COLLISION_MARGIN_M
 
     def __post_init__(self):

@@ -8,8 +8,10 @@ long-lived child process and stops the child when the plan has not answered
 
     budget + max(HARD_STOP_GRACE_S, HARD_STOP_GRACE_FRACTION · budget)
 
-after it was handed over, or CANCEL_GRACE_S after a cancel; the plan then ends TIMEOUT or
-CANCELED without a trajectory, and a fresh child takes the next plan. A plan that answers
+after it was handed over, or CANCEL_GRACE_S after a cancel; a fresh child takes the next
+plan. A stopped plan ends at the cheapest iterate the child reported that held every row
+of the optimizer, through the same independent checks as any plan
+(``optimizer.result_at``), or TIMEOUT where there was none; a canceled one CANCELED. A plan that answers
 in time is exactly ``optimizer.plan``'s result. A child that dies (a crash in a native
 library) raises ``SolverProcessDied`` in the caller and takes only its own process down.
 
@@ -19,6 +21,7 @@ each problem pickled (a UR10 problem is about 20 kB).
 """
 from __future__ import annotations
 
+import dataclasses
 import math
 import multiprocessing
 import queue
@@ -27,7 +30,9 @@ import threading
 import time
 from typing import Callable
 
-from energy_planner.trajectory.optimizer import Progress, plan
+import numpy as np
+
+from energy_planner.trajectory.optimizer import Progress, plan, result_at
 from energy_planner.trajectory.problem import TrajectoryProblem
 from energy_planner.trajectory.result import PlanResult, Status
 
@@ -61,13 +66,16 @@ def _serve(conn, canceled) -> None:
             problem, initial = conn.recv()
         except (EOFError, OSError):
             return
-        last = [-math.inf]
+        last, best = [-math.inf], [math.inf]
 
         def feedback(progress: Progress):
+            if progress.feasible and progress.cost < best[0] and progress.x is not None:
+                best[0] = progress.cost
+                conn.send(('best', progress.x))
             now = time.monotonic()
             if now - last[0] >= PROGRESS_PERIOD_S:
                 last[0] = now
-                conn.send(('progress', progress))
+                conn.send(('progress', dataclasses.replace(progress, x=None)))
 
         try:
             reply = ('result', plan(problem, initial=initial, feedback=feedback,
@@ -93,6 +101,7 @@ class SolverProcess:
         self._process.start()
         child.close()
         self.last_progress: Progress | None = None
+        self.best_x: np.ndarray | None = None
 
     @property
     def pid(self) -> int:
@@ -116,9 +125,10 @@ class SolverProcess:
              feedback: Callable[[Progress], None] | None = None,
              cancel: Callable[[], bool] | None = None) -> PlanResult | None:
         """``optimizer.plan`` in the child; None when it had to be stopped (the process
-        is then gone). Raises what plan raised, or SolverProcessDied."""
+        is then gone; ``best_x`` is the cheapest iterate it reported that held every row
+        of the optimizer). Raises what plan raised, or SolverProcessDied."""
         self._canceled.clear()
-        self.last_progress = None
+        self.last_progress, self.best_x = None, None
         started = time.monotonic()
         self._conn.send((problem, initial))
         stop_at = started + hard_stop_s(problem.options.time_budget_s)
@@ -128,6 +138,9 @@ class SolverProcess:
                     kind, payload = self._conn.recv()
                 except (EOFError, OSError):
                     kind, payload = 'died', None
+                if kind == 'best':
+                    self.best_x = payload
+                    continue
                 if kind == 'progress':
                     self.last_progress = payload
                     if feedback is not None:
@@ -193,6 +206,7 @@ class SolverPool:
         started = time.monotonic()
         try:
             result = process.plan(problem, initial=initial, feedback=feedback, cancel=cancel)
+            best, last = process.best_x, process.last_progress    # before it is reused
         except SolverProcessDied:
             process.stop()
             raise
@@ -201,12 +215,17 @@ class SolverPool:
         if result is not None:
             return result
         budget = problem.options.time_budget_s
-        last = process.last_progress
         elapsed = time.monotonic() - started
         canceled = cancel is not None and cancel()
+        iterations = last.iteration if last is not None else 0
         if canceled:
             status, message = Status.CANCELED, (f'canceled; the solver did not stop within '
                                                 f'{CANCEL_GRACE_S:g} s and was ended')
+        elif best is not None:
+            return result_at(problem, best,
+                             f'time budget reached (the solver was ended '
+                             f'{hard_stop_s(budget) - budget:.3g} s after it, at the best '
+                             f'feasible point it had reported)', elapsed, iterations)
         else:
             status, message = Status.TIMEOUT, (
                 f'no answer within {hard_stop_s(budget) - budget:.3g} s after the time budget '
@@ -214,7 +233,7 @@ class SolverPool:
                 f'solve was ended without a feasible point')
         return PlanResult(status=status, message=message, trajectory=None, cost=math.nan,
                           objective=problem.objective, solve_time_s=elapsed,
-                          iterations=last.iteration if last is not None else 0,
+                          iterations=iterations,
                           termination='stopped by the solver pool', limits=None,
                           boundary_error=math.nan, robot=problem.robot)
 
