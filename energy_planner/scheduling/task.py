@@ -1,9 +1,10 @@
 """A task's canonical form and its cache key (thesis 4.1: a robot-task pair).
 
 A task is what a robot has to do, independent of how long it may take: the robot (with
-its payload and base pose, by ``Robot.model_hash``), the waypoints with their given and
-free conditions, and the objective. Its key adds the solver settings that shape the
-optimal costs. Floats are rounded to ``KEY_DECIMALS`` decimals before hashing, so that
+its payload, base pose and collision model, by ``Robot.model_hash``), the waypoints with
+their given and free conditions, the obstacles of the request, and the objective. Its key
+adds the solver settings that shape the optimal costs, the clearance margin among them
+where collisions are checked. Floats are rounded to ``KEY_DECIMALS`` decimals before hashing, so that
 formatting noise below 10⁻⁹ (rad, rad/s, s) does not change the key, and the canonical
 form is serialized with sorted keys, so that field order does not either.
 """
@@ -34,6 +35,9 @@ def canonical_task(problem: TrajectoryProblem) -> dict:
                        'acceleration': _rounded(wp.acceleration),
                        'time': None if wp.time is None else _rounded(wp.time)[0]}
                       for wp in problem.waypoints],
+        # The request's own obstacles (the cell's are in the robot's collision model).
+        'obstacles': sorted([o.name, o.kind, _rounded(o.pose.homogeneous.ravel()),
+                             _rounded(o.size)] for o in problem.obstacles),
     }
 
 
@@ -50,6 +54,8 @@ def cache_key(problem: TrajectoryProblem) -> str:
     options = problem.options
     settings = {'interior_control_points': options.interior_control_points,
                 'quadrature_points': options.quadrature_points,
-                'smoothing_w': options.smoothing_w, 'hull_refinement': options.hull_refinement}
+                'smoothing_w': options.smoothing_w, 'hull_refinement': options.hull_refinement,
+                'collision_margin_m': options.collision_margin_m
+                if problem.checks_collisions else None}
     return '/'.join((problem.robot.model_hash, task_hash(problem), problem.objective.value,
                      _digest(settings)))
