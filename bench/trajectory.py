@@ -12,7 +12,11 @@ of Reflexxes). Then four checks of the method itself:
   points;
 * gradient speed: one analytic gradient against central differences of the optimizer's
   own quadrature cost;
-* the control-point study of thesis Fig. 3.3: P1 cost and solve time against k.
+* the control-point study of thesis Fig. 3.3: P1 cost and solve time against k;
+* where the solve time goes: per problem, the share inside NLopt's SLSQP itself (its QP
+  subproblem and quasi-Newton update, without our callbacks) against our evaluations and
+  the rest of ``plan``; and SLSQP's own time per iteration on synthetic problems of n
+  variables and m inequality rows.
 
 ``run(out_dir)`` writes ``trajectory_benchmark.json`` and ``control_points.png`` into
 ``out_dir`` and returns the markdown section for BENCHMARKS.md.
@@ -20,8 +24,10 @@ of Reflexxes). Then four checks of the method itself:
 from __future__ import annotations
 
 import argparse
+import cProfile
 import dataclasses
 import math
+import pstats
 import sys
 import time
 from pathlib import Path
@@ -32,6 +38,8 @@ if __package__ in (None, ''):        # run as a script: make `bench` importable
 import numpy as np
 
 from bench import common
+import nlopt
+
 from energy_planner.problem_file import ProblemSpec, load_problem_file
 from energy_planner.trajectory import energy
 from energy_planner.trajectory.comparison import compare
@@ -65,6 +73,9 @@ CONVERGENCE_TOLERANCE = 0.01
 RUCKIG_TARGETS = (('P1', 0.66), ('P3', 0.80), ('P5', 0.40))
 SPEED_TARGETS_S = (('P1', 0.050), ('P2', 0.100), ('P5', 0.400))
 GRADIENT_SPEEDUP = 10.0
+# SLSQP on a convex quadratic with m linear rows, n variables: (n, m) pairs, iterations.
+SLSQP_SIZES = ((30, 1), (30, 100), (30, 300), (30, 600), (60, 300), (75, 650))
+SLSQP_ITERATIONS = 40
 
 UNITS = {Objective.EFFORT: 'N²·m²·s', Objective.ENERGY_LOSS: 'J',
          Objective.ENERGY_LOSS_SHARED_BUS: 'J'}
@@ -314,6 +325,74 @@ def _study(spec: ProblemSpec, control_points, repeats: int) -> list[dict]:
         rows.append(row)
         common.progress(f'  k = {k:2d}: {row["status"]}, cost {common.fmt(row["cost"])}, '
                         f'{common.ms(row["solve_time_s"]["median"])} ms')
+    return rows
+
+
+def _time_split(spec: ProblemSpec) -> dict:
+    """One plan under cProfile: the time inside ``nlopt.opt.optimize`` excluding the
+    Python callbacks it calls (SLSQP's own work), inside ``TrajectoryOptimizer.evaluate``
+    (objective, gradient, rows and Jacobian), and the rest (set-up, working sets, the
+    independent check, sampling)."""
+    problem = spec.problem(SolverOptions())
+    profile = cProfile.Profile()
+    started = time.perf_counter()
+    profile.enable()
+    result = plan(problem)
+    profile.disable()
+    total = time.perf_counter() - started
+    stats = pstats.Stats(profile).stats
+    slsqp = sum(v[2] for k, v in stats.items() if 'opt_optimize' in k[2])
+    evaluate = sum(v[3] for k, v in stats.items()
+                   if k[2] == 'evaluate' and k[0].endswith('optimizer.py'))
+    return {'id': spec.problem_id, 'status': result.status.value, 'total_s': total,
+            'iterations': result.iterations, 'n_variables': problem.layout.size,
+            'slsqp_s': slsqp, 'evaluate_s': evaluate, 'other_s': total - slsqp - evaluate}
+
+
+def _slsqp_scaling() -> list[dict]:
+    """SLSQP's own time per iteration: min ½‖x − c‖²_Q + Σ(x − c)⁴ under m random linear
+    rows Ax ≤ b, half of them active at the optimum's neighbourhood (b small), for
+    SLSQP_ITERATIONS evaluations; the callbacks' time is subtracted."""
+    rng = np.random.default_rng(0)
+    rows = []
+    for n, m in SLSQP_SIZES:
+        a = rng.standard_normal((m, n))
+        b = np.abs(rng.standard_normal(m)) + 0.1
+        q = rng.standard_normal((n, n))
+        q = q @ q.T + n * np.eye(n)
+        c = 5.0 * rng.standard_normal(n)
+        inside = [0.0]
+        evaluations = [0]
+
+        def objective(x, grad):
+            started = time.perf_counter()
+            d = x - c
+            if grad.size:
+                grad[:] = q @ d + 4.0 * d ** 3
+            evaluations[0] += 1
+            inside[0] += time.perf_counter() - started
+            return float(0.5 * d @ q @ d + (d ** 4).sum())
+
+        def constraints(result, x, grad):
+            started = time.perf_counter()
+            result[:] = a @ x - b
+            if grad.size:
+                grad[:] = a
+            inside[0] += time.perf_counter() - started
+
+        opt = nlopt.opt(nlopt.LD_SLSQP, n)
+        opt.set_min_objective(objective)
+        opt.add_inequality_mconstraint(constraints, np.full(m, 1e-8))
+        opt.set_ftol_rel(1e-14)
+        opt.set_maxeval(SLSQP_ITERATIONS)
+        started = time.perf_counter()
+        try:
+            opt.optimize(np.zeros(n))
+        except nlopt.RoundoffLimited:
+            pass
+        total = time.perf_counter() - started
+        rows.append({'n': n, 'm': m, 'evaluations': evaluations[0],
+                     'per_evaluation_s': (total - inside[0]) / max(evaluations[0], 1)})
     return rows
 
 
@@ -576,6 +655,26 @@ def markdown(data: dict) -> str:
     out += [common.table(('k', 'status', f'cost [{unit}]', 'solve median [ms]', 'iterations',
                           'limit ratios τ / q̇ / q̈ / q'), rows), '']
 
+    out += ['### Where the solve time goes', '',
+            'One plan of each problem under cProfile (which slows the Python parts a '
+            'little): the time inside NLopt\'s SLSQP itself (its QP subproblem and quasi-Newton '
+            'update, the callbacks excluded), inside our evaluations (objective, gradient, '
+            'rows, Jacobian), and the rest of `plan` (set-up, working sets, the independent '
+            'check, sampling).', '']
+    rows = [(t['id'], t['status'], t['n_variables'], t['iterations'], common.ms(t['total_s']),
+             f'{common.ms(t["slsqp_s"])} ({t["slsqp_s"] / t["total_s"]:.0%})',
+             f'{common.ms(t["evaluate_s"])} ({t["evaluate_s"] / t["total_s"]:.0%})',
+             f'{common.ms(t["other_s"])} ({t["other_s"] / t["total_s"]:.0%})')
+            for t in data['time_split']]
+    out += [common.table(('problem', 'status', 'variables n', 'evaluations', 'plan [ms]',
+                          'inside SLSQP [ms]', 'evaluations [ms]', 'rest [ms]'), rows), '',
+            f'SLSQP\'s own time per evaluation on a convex quadratic with m random linear '
+            f'rows ({SLSQP_ITERATIONS} evaluations; callbacks subtracted):', '']
+    rows = [(r['n'], r['m'], r['evaluations'], common.ms(r['per_evaluation_s']))
+            for r in data['slsqp_scaling']]
+    out += [common.table(('variables n', 'rows m', 'evaluations', 'SLSQP per evaluation [ms]'),
+                         rows), '']
+
     out += common.targets_markdown(data['targets'])
     return '\n'.join(out)
 
@@ -662,6 +761,13 @@ def run(out_dir: Path, quick: bool = False) -> dict:
     data['control_points'] = _study(p1, points, data['study_repeats'])
     _plot(data['control_points'], UNITS[p1.objective], out_dir / PLOT_NAME,
           defaults.interior_control_points)
+
+    common.progress('trajectory: where the solve time goes')
+    data['time_split'] = [_time_split(spec) for spec in specs.values()]
+    for t in data['time_split']:
+        common.progress(f'  {t["id"]}: {common.ms(t["total_s"])} ms, SLSQP '
+                        f'{t["slsqp_s"] / t["total_s"]:.0%}')
+    data['slsqp_scaling'] = _slsqp_scaling()
 
     data['targets'] = _targets(data)
     data['elapsed_s'] = time.monotonic() - started
