@@ -1,7 +1,7 @@
 """Benchmark of the collision clearance (issue 7) on the reference problems P1–P7.
 
-Every problem with default ``SolverOptions`` twice: collisions off and on (the default
-for a robot with a model; here the shipped UR10 capsule model, margin ``DEFAULT_COLLISION_MARGIN_M``; the reference
+Every problem with default ``SolverOptions`` twice: collisions off (the default) and on
+(the shipped UR10 capsule model, margin ``DEFAULT_COLLISION_MARGIN_M``; the reference
 problems have no obstacles, so these are the self-collision pairs): the referee's cost,
 the solve time and the minimum clearance by the dense check of ``optimizer.check_clearance``
 (for the plans without constraints, too). Then:
@@ -10,8 +10,8 @@ the solve time and the minimum clearance by the dense check of ``optimizer.check
   collisions on and ``STARTS`` without (where one happens to clear); target: the default
   P1 plan with collisions on costs at most 10% more;
 * a task of the pick-and-place cell (robot 1, from home, energy loss, free duration,
-  the cell's options and budget): on as shipped (against the cell's obstacles: both
-  conveyors, the other robot's base, and the self pairs), and off;
+  the cell's options and budget): off, and on (against the cell's obstacles: both
+  conveyors, the other robot's base, and the self pairs);
 * the cost of one evaluation (objective, every row, working-set Jacobian) with and
   without the clearance rows, at P1's initial guess;
 * distances: coal through ``pinocchio.computeDistances`` against the closed-form
@@ -56,8 +56,8 @@ REFERENCE_PROBLEM = 'P1-effort-fixed'
 P1_TARGET = 0.10                      # relative cost over the best collision-free reference
 EVALUATION_REPEATS = 20
 DISTANCE_SAMPLES = 500
-OFF = SolverOptions(check_collisions=False)
-ON = SolverOptions()
+OFF = SolverOptions()
+ON = SolverOptions(check_collisions=True)
 
 
 def problems(problem_file) -> dict:
@@ -108,9 +108,9 @@ def _reference(bare, checked, starts: int) -> dict:
 
 def _cell_task() -> dict:
     cell = load_cell('pick_and_place')
-    checked = cell.task_problem(0, Objective.ENERGY_LOSS, from_home=True)
-    bare = dataclasses.replace(checked, options=dataclasses.replace(
-        checked.options, check_collisions=False))
+    bare = cell.task_problem(0, Objective.ENERGY_LOSS, from_home=True)
+    checked = dataclasses.replace(bare, options=dataclasses.replace(
+        bare.options, check_collisions=True))
     return {'off': _record(plan(bare), checked), 'on': _record(plan(checked), checked),
             'obstacles': [o.name for o in checked.robot.collision.obstacles],
             'options': dataclasses.asdict(checked.options)}
@@ -271,10 +271,10 @@ def markdown(data) -> str:
         '## Collision clearance (issue 7)', '',
         common.machine_line(data['machine']), '',
         f'The reference problems with the shipped UR10 capsule model (self pairs; the problems '
-        f'have no obstacles), margin {margin:g} m, default options otherwise (collisions are '
-        f'on by default for a robot with a model); "off" is the plan without the clearance '
-        f'rows, whose clearance the same dense check measures. Clearance: the minimum signed '
-        f'distance of a checked pair [m] (negative: capsules overlap).', '',
+        f'have no obstacles), margin {margin:g} m, default options otherwise; "off" is the '
+        f'default plan, without the clearance rows, whose clearance the same dense check '
+        f'measures. Clearance: the minimum signed distance of a checked pair [m] (negative: '
+        f'capsules overlap).', '',
         common.table(['problem', 'cost off', 'solve off [s]', 'clearance off', 'closest off',
                       'status on', 'cost on', 'change', 'solve on [s]', 'clearance on',
                       'closest on', 'stop off / on'], rows), '',

@@ -247,9 +247,10 @@ def _plots(cell, objective, s, origin, models, out):
         begin = _seconds(trajectory.header.stamp) - origin
         timelines[name] = SimpleNamespace(t=samples.t + begin, q=samples.q, qd=samples.qd)
         bounds[name] = [(t.start_s, t.finish_s) for t in tasks if names[t.robot] == name]
-    plots.plot_timelines(timelines, out / f'{objective}_timelines.png',
-                         joint_names=list(cell.robots[0].robot.joint_names),
-                         task_bounds=bounds, title=f'{cell.cell_id}: {objective}')
+    if timelines:                   # none where nothing was scheduled
+        plots.plot_timelines(timelines, out / f'{objective}_timelines.png',
+                             joint_names=list(cell.robots[0].robot.joint_names),
+                             task_bounds=bounds, title=f'{cell.cell_id}: {objective}')
     curves = models.get(objective, [])
     if curves:
         plots.plot_cost_curves(curves, out / f'{objective}_cost_models.png', unit='J',

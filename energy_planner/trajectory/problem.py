@@ -118,9 +118,10 @@ class SolverOptions:
             the plain control polygon of thesis eq. 3.2.9.
         check_collisions: Keep every checked pair of the robot's collision model (and
             the problem's obstacles) at least ``collision_margin_m`` apart
-            (``trajectory.collision``). On by default: a plan that collides is worse than
-            none. Without effect for a robot without a model (e.g. one built from the
-            limits and motors of a problem file).
+            (``trajectory.collision``); without effect for a robot without a model (e.g.
+            one built from the limits and motors of a problem file). Off by default: with
+            it on, the cell's four-sector cost-model builds found no feasible point
+            within their budgets (README, collision clearance).
         collision_margin_m: The clearance margin m [m], in (0, 1].
     """
 
@@ -130,7 +131,7 @@ class SolverOptions:
     smoothing_w: float = 0.05
     starts: int = 1
     hull_refinement: int = DEFAULT_HULL_REFINEMENT
-    check_collisions: bool = True
+    check_collisions: bool = False
     collision_margin_m: float = DEFAULT_COLLISION_MARGIN_M
 
     def __post_init__(self):
