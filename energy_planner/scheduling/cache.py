@@ -119,7 +119,7 @@ class CostModelCache:
             # this is the authoritative check.
             if _inspect(connection, self.path) == 'empty':
                 self._initialize(connection)
-            connection.execute('PRAGMA journal_mode=WAL')
+            _write_ahead_log(connection)
             connection.execute('PRAGMA synchronous=FULL')
         except CacheError:
             connection.close()
@@ -132,7 +132,7 @@ class CostModelCache:
     def _initialize(self, connection: sqlite3.Connection) -> None:
         # WAL first, so that a process killed during initialization leaves a main file
         # SQLite never wrote the half-built schema into.
-        connection.execute('PRAGMA journal_mode=WAL')
+        _write_ahead_log(connection)
         connection.execute('BEGIN IMMEDIATE')
         try:
             # Another process may have initialized the file since we looked.
@@ -278,6 +278,21 @@ class CostModelCache:
 
     def __repr__(self) -> str:
         return f'CostModelCache({str(self.path)!r})'
+
+
+def _write_ahead_log(connection: sqlite3.Connection) -> None:
+    """PRAGMA journal_mode=WAL, retried for up to BUSY_TIMEOUT_S while another connection
+    holds the lock: the change of journal mode fails at once instead of waiting on the busy
+    timeout (seen when two processes create the file at the same moment)."""
+    deadline = time.monotonic() + BUSY_TIMEOUT_S
+    while True:
+        try:
+            connection.execute('PRAGMA journal_mode=WAL')
+            return
+        except sqlite3.OperationalError as error:
+            if 'locked' not in str(error) or time.monotonic() >= deadline:
+                raise
+            time.sleep(0.01)
 
 
 def _check_header(path: Path) -> None:
