@@ -1318,7 +1318,8 @@ def test_a_bad_parameter_stops_the_node_naming_it(tmp_path, executable, paramete
     if executable == 'cost_model':
         args += ['-p', f'cache_path:={tmp_path / "models.sqlite"}']
     try:
-        done = subprocess.run(args, capture_output=True, text=True, timeout=8)
+        # About 1 s on an idle machine; once, on a fresh clone under load, more than 8 s.
+        done = subprocess.run(args, capture_output=True, text=True, timeout=30)
     except subprocess.TimeoutExpired:
         pytest.fail(f'{parameter}: the node started and kept running')
     assert done.returncode == 1, done.stderr[-300:]
