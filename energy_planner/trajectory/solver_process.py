@@ -28,6 +28,7 @@ import queue
 import signal
 import threading
 import time
+from dataclasses import dataclass
 from typing import Callable
 
 import numpy as np
@@ -90,6 +91,15 @@ def _serve(conn, canceled) -> None:
             conn.send(('error', RuntimeError(repr(reply[1]) + f' ({error!r})')))
 
 
+@dataclass(frozen=True)
+class Stopped:
+    """A plan the parent ended: the cheapest iterate the child reported that held every
+    row of the optimizer (None: none), and the child's last progress report."""
+
+    best_x: np.ndarray | None
+    last: Progress | None
+
+
 class SolverProcess:
     """One child process and its pipe; runs one plan at a time."""
 
@@ -100,8 +110,6 @@ class SolverProcess:
                                          name='energy_planner-solver', daemon=True)
         self._process.start()
         child.close()
-        self.last_progress: Progress | None = None
-        self.best_x: np.ndarray | None = None
 
     @property
     def pid(self) -> int:
@@ -123,12 +131,11 @@ class SolverProcess:
 
     def plan(self, problem: TrajectoryProblem, *, initial=None,
              feedback: Callable[[Progress], None] | None = None,
-             cancel: Callable[[], bool] | None = None) -> PlanResult | None:
-        """``optimizer.plan`` in the child; None when it had to be stopped (the process
-        is then gone; ``best_x`` is the cheapest iterate it reported that held every row
-        of the optimizer). Raises what plan raised, or SolverProcessDied."""
+             cancel: Callable[[], bool] | None = None) -> PlanResult | Stopped:
+        """``optimizer.plan`` in the child, or Stopped when it had to be ended (the
+        process is then gone). Raises what plan raised, or SolverProcessDied."""
         self._canceled.clear()
-        self.last_progress, self.best_x = None, None
+        best, last = None, None
         started = time.monotonic()
         self._conn.send((problem, initial))
         stop_at = started + hard_stop_s(problem.options.time_budget_s)
@@ -139,10 +146,10 @@ class SolverProcess:
                 except (EOFError, OSError):
                     kind, payload = 'died', None
                 if kind == 'best':
-                    self.best_x = payload
+                    best = payload
                     continue
                 if kind == 'progress':
-                    self.last_progress = payload
+                    last = payload
                     if feedback is not None:
                         feedback(payload)
                     continue
@@ -159,7 +166,7 @@ class SolverProcess:
                 stop_at = min(stop_at, now + CANCEL_GRACE_S)
             if now >= stop_at:
                 self.stop()
-                return None
+                return Stopped(best, last)
 
 
 class SolverPool:
@@ -206,23 +213,22 @@ class SolverPool:
         started = time.monotonic()
         try:
             result = process.plan(problem, initial=initial, feedback=feedback, cancel=cancel)
-            best, last = process.best_x, process.last_progress    # before it is reused
         except SolverProcessDied:
             process.stop()
             raise
         finally:
             self._give_back(process)
-        if result is not None:
+        if not isinstance(result, Stopped):
             return result
         budget = problem.options.time_budget_s
         elapsed = time.monotonic() - started
         canceled = cancel is not None and cancel()
-        iterations = last.iteration if last is not None else 0
+        iterations = result.last.iteration if result.last is not None else 0
         if canceled:
             status, message = Status.CANCELED, (f'canceled; the solver did not stop within '
                                                 f'{CANCEL_GRACE_S:g} s and was ended')
-        elif best is not None:
-            return result_at(problem, best,
+        elif result.best_x is not None:
+            return result_at(problem, result.best_x,
                              f'time budget reached (the solver was ended '
                              f'{hard_stop_s(budget) - budget:.3g} s after it, at the best '
                              f'feasible point it had reported)', elapsed, iterations)
