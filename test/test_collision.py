@@ -151,6 +151,30 @@ def test_a_plan_keeps_the_margin_and_is_cheap_without_it(ur10):
     assert result.cost >= free.cost * (1 - 1e-3)
 
 
+def test_a_warm_start_that_passes_the_independent_check_is_a_result(ur10, monkeypatch):
+    """A neighbouring solution that its new problem's own rows find just outside (they
+    sample elsewhere) is returned when the solve finds nothing better in time; a start
+    that breaks the time constraints is not."""
+    problem = clearance_problem(ur10, margin=0.1)
+    solved = plan(problem)
+    assert solved.success, solved.message
+    longer = problem.with_duration(Duration.given(1.8))
+    warm = longer.layout.warm_start(solved.trajectory.reduced, solved.trajectory.durations)
+    monkeypatch.setattr(TrajectoryOptimizer, 'solve',
+                        lambda self, x0, deadline, **_: (None, 'time budget reached'))
+    result = plan(longer, initial=warm)
+    assert result.success, result.message
+    assert result.trajectory.duration == pytest.approx(1.8)
+    assert result.clearance.distance >= 0.1 - CLEARANCE_TOLERANCE_M
+    np.testing.assert_array_equal(result.decision, warm)
+    bounded = problem.with_duration(Duration.bounded(1.0, 1.6))
+    within = bounded.layout.warm_start(solved.trajectory.reduced, solved.trajectory.durations)
+    assert plan(bounded, initial=within).success
+    beyond = within.copy()
+    beyond[bounded.layout.duration[0]] = 1.8
+    assert plan(bounded, initial=beyond).status.value == 'timeout'
+
+
 def test_a_waypoint_closer_than_the_margin_is_infeasible(ur10):
     result = plan(clearance_problem(ur10, margin=0.15))
     assert result.status.value == 'infeasible'

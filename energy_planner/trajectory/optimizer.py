@@ -821,7 +821,10 @@ def plan(problem: TrajectoryProblem, *, initial=None,
         initial: A decision vector to start from (e.g. ``DecisionLayout.warm_start`` of a
             neighbouring problem's solution), or a list of them, each tried while the
             budget lasts; by default ``DecisionLayout.initial_guess``. Further starts up to
-            ``options.starts`` perturb the first.
+            ``options.starts`` perturb the first. A given start that passes the
+            independent check is a result in itself, also where the optimizer's own rows
+            find it just outside (a neighbouring problem's solution on this problem's
+            collision samples) and the solve does not recover in time.
         feedback: Called after every objective evaluation.
         cancel: Polled at every evaluation; returning True stops the solve.
 
@@ -861,6 +864,12 @@ def plan(problem: TrajectoryProblem, *, initial=None,
             _perturbed_start(problem.layout, initials[0], start)
         last = _solve_with_refinement(optimizer, x_start, deadline, feedback, cancel, counter)
         x, checked, termination = last
+        if (checked is None or not _acceptable(problem, checked)) and \
+                initial is not None and start < len(initials):
+            checked_start = _checked_start(optimizer, x_start)
+            if checked_start is not None and _acceptable(problem, checked_start):
+                last = (x_start, checked_start, termination)
+                checked = checked_start
         if checked is not None and _acceptable(problem, checked) and \
                 (best is None or checked[1] < best[1][1]):
             best = last
@@ -891,13 +900,28 @@ def plan(problem: TrajectoryProblem, *, initial=None,
     return finish(status, message, x, termination, checked=checked)
 
 
+def _checked_start(optimizer: TrajectoryOptimizer, x0: np.ndarray):
+    """The independent check of a start within the bounds that meets the time
+    constraints (None for any other)."""
+    lower, upper = optimizer.layout.bounds()
+    met = np.all((x0 >= lower) & (x0 <= upper)) and \
+        np.all(np.abs(optimizer.a_eq @ x0 - optimizer.b_eq) <= FEASIBILITY_TOLERANCE) and \
+        np.all(optimizer.a_in @ x0 - optimizer.b_in <= FEASIBILITY_TOLERANCE)
+    return _checked(optimizer.problem, x0, optimizer.collision) if met else None
+
+
+def _checked(problem: TrajectoryProblem, x: np.ndarray, geometry=None):
+    """check(x) + (check_clearance,): the independent check of every plan."""
+    checked = check(problem, problem.layout, x)
+    return checked + (check_clearance(problem, checked[0], geometry),)
+
+
 def result_at(problem: TrajectoryProblem, x: np.ndarray, termination: str,
               solve_time_s: float, iterations: int) -> PlanResult:
     """The result of a plan that ended at x without ``plan`` finishing it (a solver
     process stopped at its hard limit, ``solver_process``): x through the same
     independent checks as every plan."""
-    checked = check(problem, problem.layout, x)
-    checked += (check_clearance(problem, checked[0]),)
+    checked = _checked(problem, x)
     status, message = _verdict(problem, checked, termination)
     return _result(problem, status, message, x, termination, checked, solve_time_s,
                    iterations)
@@ -957,20 +981,19 @@ def _solve_with_refinement(optimizer: TrajectoryOptimizer, x0, deadline, feedbac
                                          feedback=feedback, cancel=cancel, counter=counter)
         if x is None:
             break
-        checked = check(problem, optimizer.layout, x)
-        clearance = check_clearance(problem, checked[0], optimizer.collision)
-        x_best, checked_best = x, checked + (clearance,)
-        torque_held = checked[2].torque <= 1.0 + LIMIT_TOLERANCE
-        clear = _acceptable(problem, checked_best) or not checked[2].within(LIMIT_TOLERANCE)
+        x_best, checked_best = x, _checked(problem, x, optimizer.collision)
+        limits = checked_best[2]
+        torque_held = limits.torque <= 1.0 + LIMIT_TOLERANCE
+        clear = _acceptable(problem, checked_best) or not limits.within(LIMIT_TOLERANCE)
         if (torque_held and clear) or termination == 'canceled' or \
                 time.monotonic() >= deadline:
             break
         optimizer = TrajectoryOptimizer(
             problem,
             optimizer.torque_extra if torque_held else
-            _refined_torque_points(optimizer, checked[0]),
+            _refined_torque_points(optimizer, checked_best[0]),
             optimizer.collision_points if clear else
-            _refined_collision_points(optimizer, checked[0]))
+            _refined_collision_points(optimizer, checked_best[0]))
     return x_best, checked_best, termination
 
 
