@@ -7,7 +7,9 @@ objective (namespaces energy_loss and energy_loss_shared_bus, both listening to
 ObjectArrivals of the objects on conveyor 1 (config/cells/pick_and_place.yaml) and waits
 for both schedules. It prints the thesis Table 4.1 analog — our schedule against every
 task done time-optimally (Ruckig) at the same picking times, with and without the idle
-energy — and writes to ``--out``: per objective a Gantt chart, each robot's joint
+energy — and the clearance of the published timelines, checked here at every sample:
+each robot against itself and the cell's obstacles, and the robots against each other.
+It writes to ``--out``: per objective a Gantt chart, each robot's joint
 trajectories (thesis Fig. 4.7), the C*(T) curves used, and an MCAP file of every topic it
 received (open it in Foxglove or PlotJuggler). The nodes' log lines show the progress.
 
@@ -16,6 +18,7 @@ skips their optimizations.
 """
 from __future__ import annotations
 
+import itertools
 import os
 import random
 import shutil
@@ -27,6 +30,7 @@ import time
 from pathlib import Path
 from types import SimpleNamespace
 
+import numpy as np
 import rclpy
 from energy_planner_msgs.msg import CostModel as CostModelMsg
 from energy_planner_msgs.msg import ObjectArrival, Schedule, ScheduledTask
@@ -38,7 +42,9 @@ from energy_planner.cell import load_cell
 from energy_planner.nodes import conversions, qos
 from energy_planner.nodes.recording import McapRecorder
 from energy_planner.nodes.scheduler import _seconds, _stamp
+from energy_planner.trajectory.collision import CollisionGeometry, min_distance_between
 from energy_planner.trajectory.objective import Objective
+from energy_planner.trajectory.optimizer import CLEARANCE_TOLERANCE_M
 
 CELL = 'pick_and_place'
 OBJECTIVES = ('energy_loss', 'energy_loss_shared_bus')
@@ -194,7 +200,8 @@ def _spin_for(node, seconds):
 
 
 def report(cell, schedules, models, out: Path) -> bool:
-    """Prints the tables, writes the plots; True if an object went unscheduled."""
+    """Prints the tables, writes the plots; True if an object went unscheduled or, where
+    the cell checks collisions, a timeline comes closer than the margin."""
     failed = False
     print('Table 4.1 analog [J]: ours = optimized trajectories at the scheduled times; '
           'time-optimal = Ruckig through the same waypoints, picking at the same times')
@@ -228,8 +235,43 @@ def report(cell, schedules, models, out: Path) -> bool:
                   f'{_seconds(t.pick_time) - origin:9.2f} {t.execution_time_s:6.2f} '
                   f'{t.predicted_energy:8.2f} {t.realized_energy:8.2f}')
         _plots(cell, objective, s, origin, models, out)
+        failed |= _clearance(cell, s)
     print(f'\ntimes from the first start; plots and cell.mcap in {out}/')
     return failed
+
+
+def _clearance(cell, s) -> bool:
+    """Prints the smallest distance of the schedule's timelines at their published
+    samples: each robot to itself and its obstacles, and between the robots on the cell
+    clock's sample instants (a resting robot holds its pose). True if one is closer than
+    the margin (− CLEARANCE_TOLERANCE_M) where the cell checks collisions."""
+    margin = cell.options.collision_margin_m
+    robots = {r.name: r.robot for r in cell.robots if r.robot.collision is not None}
+    timelines = {}
+    for name, trajectory in zip(s.robot_ids, s.timelines):
+        samples, _ = conversions.samples_from_joint_trajectory(trajectory)
+        if name in robots and len(samples.t):
+            timelines[name] = (samples.t + _seconds(trajectory.header.stamp), samples.q)
+    found = [(name, CollisionGeometry(robots[name]).clearance(q))
+             for name, (_, q) in timelines.items()]
+    for (a, (ta, qa)), (b, (tb, qb)) in itertools.combinations(timelines.items(), 2):
+        grid = np.arange(min(ta[0], tb[0]), max(ta[-1], tb[-1]) + cell.sample_period_s / 2,
+                         cell.sample_period_s)
+        q = [np.column_stack([np.interp(grid, t, qq[:, j]) for j in range(qq.shape[1])])
+             for t, qq in ((ta, qa), (tb, qb))]
+        found.append((f'{a}-{b}', min_distance_between(robots[a], q[0], robots[b], q[1])))
+    if not found:
+        return False
+    checked = cell.options.check_collisions
+    print(f'  clearance at the published samples (margin {margin:g} m, '
+          f'{"checked" if checked else "not checked"} in planning):')
+    closer = False
+    for name, c in found:
+        below = c.distance < margin - CLEARANCE_TOLERANCE_M
+        closer |= below
+        print(f'    {name:16s} {c.distance:7.4f} m  {c.pair[0]} / {c.pair[1]}'
+              f'{"  CLOSER THAN THE MARGIN" if below else ""}')
+    return closer and checked
 
 
 def _plots(cell, objective, s, origin, models, out):

@@ -1,0 +1,59 @@
+"""The demo's clearance report: the published timelines checked at every sample, each
+robot against itself and the cell's obstacles and the robots against each other."""
+import dataclasses
+
+import numpy as np
+from energy_planner_msgs.msg import Schedule
+
+from energy_planner.cell import load_cell
+from energy_planner.nodes import conversions
+from energy_planner.nodes.demo import _clearance
+from energy_planner.nodes.scheduler import _stamp
+from energy_planner.trajectory import evaluate
+from energy_planner.trajectory.collision import CollisionGeometry
+
+
+def schedule(cell, positions: dict, start_s: dict) -> Schedule:
+    """A Schedule whose timeline of robot name holds positions[name] (N, 6), one sample
+    per sample period from start_s[name]."""
+    msg = Schedule()
+    for r in cell.robots:
+        q = positions[r.name]
+        t = np.arange(len(q)) * cell.sample_period_s
+        zeros = np.zeros_like(q)
+        trajectory = conversions.joint_trajectory_msg(
+            r.robot, evaluate.SampledTrajectory(t, q, zeros, zeros), zeros)
+        trajectory.header.stamp = _stamp(start_s[r.name])
+        msg.robot_ids.append(r.name)
+        msg.timelines.append(trajectory)
+    return msg
+
+
+def into_the_conveyor(cell) -> np.ndarray:
+    """A configuration of robot 1 that reaches into an obstacle."""
+    geometry = CollisionGeometry(cell.robots[0].robot)
+    rng = np.random.default_rng(0)
+    q = rng.uniform(-3.0, 3.0, (400, 6))
+    return q[np.argmin(geometry.distance_values(q).min(axis=1))]
+
+
+def test_resting_robots_clear_the_margin_and_a_motion_into_an_obstacle_does_not(capsys):
+    shipped = load_cell('pick_and_place')
+    cell = dataclasses.replace(shipped, options=dataclasses.replace(shipped.options,
+                                                                    check_collisions=True))
+    home = {r.name: np.tile(r.home, (50, 1)) for r in cell.robots}
+    starts = {'robot1': 100.0, 'robot2': 100.5}      # overlapping, not aligned
+    assert not _clearance(cell, schedule(cell, home, starts))
+    out = capsys.readouterr().out
+    assert 'robot1-robot2' in out and 'CLOSER' not in out
+
+    path = home.copy()
+    path['robot1'] = np.vstack([home['robot1'][:25], np.tile(into_the_conveyor(cell), (5, 1)),
+                                home['robot1'][:20]])
+    assert _clearance(cell, schedule(cell, path, starts))
+    assert 'CLOSER THAN THE MARGIN' in capsys.readouterr().out
+    # Reported, not failed, where the cell does not check collisions in planning.
+    unchecked = dataclasses.replace(cell, options=dataclasses.replace(cell.options,
+                                                                      check_collisions=False))
+    assert not _clearance(unchecked, schedule(unchecked, path, starts))
+    assert 'not checked in planning' in capsys.readouterr().out
