@@ -866,10 +866,10 @@ def plan(problem: TrajectoryProblem, *, initial=None,
         x, checked, termination = last
         if (checked is None or not _acceptable(problem, checked)) and \
                 initial is not None and start < len(initials):
-            checked_start = _checked_start(optimizer, x_start)
-            if checked_start is not None and _acceptable(problem, checked_start):
-                last = (x_start, checked_start, termination)
-                checked = checked_start
+            start_point = _checked_start(optimizer, x_start)
+            if start_point is not None and _acceptable(problem, start_point[1]):
+                last = (*start_point, termination)
+                checked = start_point[1]
         if checked is not None and _acceptable(problem, checked) and \
                 (best is None or checked[1] < best[1][1]):
             best = last
@@ -901,13 +901,14 @@ def plan(problem: TrajectoryProblem, *, initial=None,
 
 
 def _checked_start(optimizer: TrajectoryOptimizer, x0: np.ndarray):
-    """The independent check of a start within the bounds that meets the time
-    constraints (None for any other)."""
-    lower, upper = optimizer.layout.bounds()
-    met = np.all((x0 >= lower) & (x0 <= upper)) and \
-        np.all(np.abs(optimizer.a_eq @ x0 - optimizer.b_eq) <= FEASIBILITY_TOLERANCE) and \
-        np.all(optimizer.a_in @ x0 - optimizer.b_in <= FEASIBILITY_TOLERANCE)
-    return _checked(optimizer.problem, x0, optimizer.collision) if met else None
+    """(x, its independent check) of a start clipped to the bounds (as the solve clips
+    it: a neighbouring solution may lie beyond one by rounding) that meets the time
+    constraints; None for any other."""
+    x = np.clip(x0, *optimizer.layout.bounds())
+    if np.all(np.abs(optimizer.a_eq @ x - optimizer.b_eq) <= FEASIBILITY_TOLERANCE) and \
+            np.all(optimizer.a_in @ x - optimizer.b_in <= FEASIBILITY_TOLERANCE):
+        return x, _checked(optimizer.problem, x, optimizer.collision)
+    return None
 
 
 def _checked(problem: TrajectoryProblem, x: np.ndarray, geometry=None):
