@@ -1,14 +1,18 @@
 """Collision clearance in the messages: obstacles and options round trip, bad obstacles
 are refused naming the field, the plan reports its clearance (no rclpy.init needed)."""
+import dataclasses
 import math
 
 import numpy as np
 import pytest
 from energy_planner_msgs.msg import PlanOptions
 
+from energy_planner.cell import load_cell
 from energy_planner.errors import InvalidRequestError
 from energy_planner.geometry import obstacles_from_config
 from energy_planner.nodes import conversions
+from energy_planner.trajectory.collision import CollisionGeometry
+from energy_planner.trajectory.objective import Objective
 from energy_planner.trajectory.optimizer import plan
 from energy_planner.trajectory.problem import Duration, SolverOptions, TrajectoryProblem, Waypoint
 
@@ -36,6 +40,25 @@ def test_obstacles_and_collision_options_round_trip(ur10):
         assert (mine.name, mine.kind) == (theirs.name, theirs.kind)
         np.testing.assert_allclose(mine.size, theirs.size)
         np.testing.assert_allclose(mine.pose.homogeneous, theirs.pose.homogeneous, atol=1e-12)
+
+
+@pytest.mark.parametrize('robot', [0, 1])
+def test_a_cell_task_is_checked_by_the_service_against_the_cell(ur10, robot):
+    """The service's robot stands at the origin without a cell: a cell robot's message
+    carries its cell's obstacles and the request's, relative to its base, so that every
+    distance the service computes is the one in the cell."""
+    cell = load_cell('pick_and_place')
+    mine = cell.task_problem(robot, Objective.ENERGY_LOSS, from_home=True)
+    mine = dataclasses.replace(mine, obstacles=OBSTACLES[:1])
+    msg = conversions.problem_to_msg(mine)
+    theirs = conversions.plan_request_from_msg(msg, {'ur10': ur10}, DEFAULTS).problem
+    assert len(theirs.obstacles) == len(mine.robot.collision.obstacles) + 1
+    q = np.random.default_rng(robot).uniform(-3.0, 3.0, (200, 6))
+    expected = CollisionGeometry(mine.robot, mine.obstacles).distance_values(q)
+    np.testing.assert_allclose(
+        CollisionGeometry(theirs.robot, theirs.obstacles).distance_values(q), expected,
+        atol=1e-9)
+    assert expected.min() < 0.0            # some of them reach into an obstacle
 
 
 def test_default_collisions_keep_the_node_default(ur10):

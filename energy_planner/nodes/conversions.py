@@ -320,7 +320,11 @@ _COLLISIONS = {PlanOptionsMsg.COLLISIONS_DEFAULT: None, PlanOptionsMsg.COLLISION
 
 
 def problem_to_msg(problem: TrajectoryProblem, robot_id: str | None = None) -> ProblemMsg:
-    """A joint-space TrajectoryProblem message of a core problem (for clients and tests)."""
+    """A joint-space TrajectoryProblem message of a core problem (for clients and tests).
+
+    The service plans for its own model of the robot, standing at the origin and without
+    a cell: the message's obstacles are the problem's and those of the robot's cell
+    (``CollisionModel.obstacles``), relative to the robot's base."""
     msg = ProblemMsg()
     msg.robot_id = robot_id or problem.robot.robot_id
     msg.objective = OBJECTIVE_CODES[problem.objective]
@@ -354,7 +358,11 @@ def problem_to_msg(problem: TrajectoryProblem, robot_id: str | None = None) -> P
     msg.options.collisions = PlanOptionsMsg.COLLISIONS_ON if options.check_collisions else \
         PlanOptionsMsg.COLLISIONS_OFF
     msg.options.collision_margin_m = float(options.collision_margin_m)
-    msg.obstacles = [obstacle_to_msg(o) for o in problem.obstacles]
+    robot = problem.robot
+    to_base = robot.base_pose.inverse()
+    cell = robot.collision.obstacles if robot.collision is not None else ()
+    msg.obstacles = [obstacle_to_msg(dataclasses.replace(o, pose=to_base * o.pose))
+                     for o in tuple(cell) + tuple(problem.obstacles)]
     return msg
 
 

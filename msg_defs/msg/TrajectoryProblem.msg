@@ -23,6 +23,8 @@ float64 duration_max_s
 Payload payload
 PlanOptions options
 
-# Static obstacles in the world frame, avoided besides those of the robot's collision
-# model (the robot needs one) when collision clearance is on (PlanOptions.collisions).
+# Static obstacles in the world frame of the service's robot model (a shipped robot
+# stands at its origin: a client whose robot stands elsewhere in a cell sends them
+# relative to its base), avoided besides those of the robot's collision model (the robot
+# needs one) when collision clearance is on (PlanOptions.collisions).
 Obstacle[] obstacles
