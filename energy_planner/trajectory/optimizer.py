@@ -821,10 +821,10 @@ def plan(problem: TrajectoryProblem, *, initial=None,
         initial: A decision vector to start from (e.g. ``DecisionLayout.warm_start`` of a
             neighbouring problem's solution), or a list of them, each tried while the
             budget lasts; by default ``DecisionLayout.initial_guess``. Further starts up to
-            ``options.starts`` perturb the first. A given start that passes the
-            independent check is a result in itself, also where the optimizer's own rows
-            find it just outside (a neighbouring problem's solution on this problem's
-            collision samples) and the solve does not recover in time.
+            ``options.starts`` perturb the first. Where the solve from a given start
+            finds nothing acceptable, the start itself is, if it passes the independent
+            check: the optimizer's own rows may find a neighbouring problem's solution
+            just outside (on this problem's collision samples) that keeps the margin.
         feedback: Called after every objective evaluation.
         cancel: Polled at every evaluation; returning True stops the solve.
 
