@@ -42,6 +42,7 @@ from energy_planner.cell import load_cell
 from energy_planner.nodes import conversions, qos
 from energy_planner.nodes.recording import McapRecorder
 from energy_planner.nodes.scheduler import _seconds, _stamp
+from energy_planner.trajectory import evaluate
 from energy_planner.trajectory.collision import CollisionGeometry, min_distance_between
 from energy_planner.trajectory.objective import Objective
 from energy_planner.trajectory.optimizer import CLEARANCE_TOLERANCE_M
@@ -257,8 +258,7 @@ def _clearance(cell, s) -> bool:
     for (a, (ta, qa)), (b, (tb, qb)) in itertools.combinations(timelines.items(), 2):
         grid = np.arange(min(ta[0], tb[0]), max(ta[-1], tb[-1]) + cell.sample_period_s / 2,
                          cell.sample_period_s)
-        q = [np.column_stack([np.interp(grid, t, qq[:, j]) for j in range(qq.shape[1])])
-             for t, qq in ((ta, qa), (tb, qb))]
+        q = [evaluate.positions_at(grid, t, qq) for t, qq in ((ta, qa), (tb, qb))]
         found.append((f'{a}-{b}', min_distance_between(robots[a], q[0], robots[b], q[1])))
     if not found:
         return False

@@ -863,8 +863,7 @@ class CellScheduler:
         period = period or self.cell.sample_period_s
         k = np.arange(math.ceil(begin / period - 1e-9), math.floor(end / period + 1e-9) + 1)
         grid = k * period if len(k) else np.array([begin])
-        q = [np.column_stack([np.interp(grid, tl.t, tl.q[:, j]) for j in range(tl.q.shape[1])])
-             for tl in (timeline_a, timeline_b)]
+        q = [evaluate.positions_at(grid, tl.t, tl.q) for tl in (timeline_a, timeline_b)]
         ra, rb = self.cell.robots[a], self.cell.robots[b]
         c = min_distance_between(ra.robot, q[0], rb.robot, q[1])
         return RobotClearance((ra.name, rb.name), c.distance, float(grid[c.sample]), c.pair,

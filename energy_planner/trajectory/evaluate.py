@@ -113,6 +113,12 @@ def periodic_grid(duration: float, period: float) -> np.ndarray:
     return t
 
 
+def positions_at(t: np.ndarray, sample_t: np.ndarray, q: np.ndarray) -> np.ndarray:
+    """Positions ``q`` (N, dof), sampled at ``sample_t``, at the times ``t``: linear
+    between samples, held before the first and after the last; shape (len(t), dof)."""
+    return np.column_stack([np.interp(t, sample_t, q[:, j]) for j in range(q.shape[1])])
+
+
 def joint_torques(robot: Robot, q: np.ndarray, qd: np.ndarray,
                   qdd: np.ndarray) -> np.ndarray:
     """Inverse dynamics τ = M(q) q̈ + C(q, q̇) q̇ + g(q) at every sample, shape (N, dof).
