@@ -642,3 +642,51 @@ def test_a_shared_bus_task_starts_from_the_energy_loss_optimum(cell):
         cell.payload_of(result.tasks[0].arrival))
     shared = evaluate.cost(robot, Objective.ENERGY_LOSS_SHARED_BUS, loss_start.samples)
     assert shared <= loss_start.cost + 1e-9
+
+
+def test_further_pick_iterations_and_retimes_continue_from_the_task_s_own_motion(cell):
+    """Only a task's first solve starts from the time-optimal motion: each further pick
+    iteration starts from the previous one's motion, a retime from the motion at its
+    earlier start; a solve that fails from such a motion starts again from the
+    time-optimal one."""
+    class Recording(StretchedRuckig):
+        def __init__(self, refuse_warm=False):
+            super().__init__()
+            self.requests, self.refuse_warm = [], refuse_warm    # (objective, warm, motion)
+
+        def plan(self, problem, warm):
+            time_optimal = [m for o, _, m in self.requests if o is Objective.TIME]
+            if self.refuse_warm and warm is not None and \
+                    not any(warm is m for m in time_optimal):
+                raise PlanningFailed('timeout: no feasible point within the time budget')
+            motion = super().plan(problem, warm)
+            self.requests.append((problem.objective, warm, motion))
+            return motion
+
+    planner = Recording()
+    s = scheduler(cell, planner)
+    a1 = _arrivals(cell)[0]
+    start = cell.start_window(0, a1)[0]
+    first = s._realize(a1, 0, True, start, 5.0, 0.0)
+    (fastest, *solves) = planner.requests
+    assert fastest[0] is Objective.TIME and fastest[1] is None
+    assert len(solves) >= 2, 'the stretched motion picks off the predicted time'
+    assert all(objective is Objective.ENERGY_LOSS for objective, _, _ in solves)
+    assert solves[0][1] is fastest[2]
+    for (_, _, previous), (_, warm, _) in zip(solves, solves[1:]):
+        assert warm is previous
+    assert first.motion is solves[-1][2]
+
+    planner.requests.clear()
+    s._realize(a1, 0, True, start + RETIME_STEP_S, 5.0, 0.0)
+    assert [o for o, _, _ in planner.requests] == [Objective.ENERGY_LOSS] * \
+        len(planner.requests)
+    assert planner.requests[0][1] is first.motion
+
+    planner = Recording(refuse_warm=True)
+    s = scheduler(cell, planner)
+    s._realize(a1, 0, True, start, 5.0, 0.0)
+    planner.requests.clear()
+    retimed = s._realize(a1, 0, True, start + RETIME_STEP_S, 5.0, 0.0)
+    assert [o for o, _, _ in planner.requests] == [Objective.TIME, Objective.ENERGY_LOSS]
+    assert retimed.motion is planner.requests[1][2]

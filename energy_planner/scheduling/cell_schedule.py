@@ -17,9 +17,10 @@ Objects arrive on conveyor 1 (``cell.ObjectArrival``). On every re-plan, at cell
    schedule is that of these trajectories, not of the models). The pick point follows
    the object: the motion is planned to the object's position at the predicted pick
    time, and re-planned to its position at the planned pick time until the two agree
-   within the cell's ``pick_tolerance_m`` (at most ``PICK_ITERATIONS`` solves, each
-   from the time-optimal motion to its pick point; the pick's place in the motion is
-   learned per robot and kind of task, so that the first guess is usually close).
+   within the cell's ``pick_tolerance_m`` (at most ``PICK_ITERATIONS`` solves, the
+   first from the time-optimal motion to its pick point, each further one from the
+   previous one's motion; the pick's place in the motion is learned per robot and kind
+   of task, so that the first guess is usually close).
 4. Timelines: each robot holds its home pose until its first task, then runs its tasks
    and holds its place pose between them; idle energy is the holding energy
    (``evaluate.idle_energy``) of every interval without motion over the schedule's
@@ -558,12 +559,14 @@ class CellScheduler:
     def _realize(self, arrival, robot, from_home, start, duration, predicted) -> TaskPlan:
         """The task optimized at ``duration``, with the pick point on the object.
 
-        Each solve starts from the time-optimal motion to its pick point, time-scaled
-        (feasible, where the default initial guess of a four-sector motion often is not,
-        and a solution for another pick point is not either), or from a motion solved
-        from it (``_start``); each further solve moves
-        the pick point to where the object is at the planned pick. A further solve that
-        fails keeps the previous motion, with its pick offset reported.
+        Each further solve moves the pick point to where the object is at the planned
+        pick, and starts from the previous solve's motion: the pick moved by the belt's
+        travel in the change of the pick time, a few centimetres, so that motion is
+        nearly feasible and nearly optimal (continuation). The first solve starts, in the
+        same way, from the task realized at another start (a retime), else from the
+        time-optimal motion (``_start``). A solve that fails from a motion of its own
+        task is started again as the first one would be; a further solve that fails
+        altogether keeps the previous motion, with its pick offset reported.
         """
         key = (robot, arrival.sequence, from_home, round(start, 6), round(duration, 6))
         if key in self._realized:
@@ -571,16 +574,17 @@ class CellScheduler:
         cell = self.cell
         pick_time = start + self._pick_fraction.get((robot, from_home),
                                                     DEFAULT_PICK_FRACTION) * duration
+        retimed = [t for k, t in self._realized.items() if k[:3] == key[:3] and k[4] == key[4]]
         kept = None
         for _ in range(PICK_ITERATIONS):
             pick = cell.object_position(arrival, pick_time)
             problem = cell.task_problem(robot, self.objective, from_home=from_home,
                                         arrival=arrival, pick=pick,
                                         duration=Duration.given(duration))
-            fastest = cell.task_problem(robot, Objective.TIME, from_home=from_home,
-                                        arrival=arrival, pick=pick)
+            warm = kept[0] if kept is not None else min(
+                retimed, key=lambda t: abs(t.start_s - start)).motion if retimed else None
             try:
-                motion = self.planner.plan(problem, self._start(problem, fastest))
+                motion = self._plan_from(problem, warm)
             except PlanningFailed:
                 if kept is None:
                     raise
@@ -601,14 +605,28 @@ class CellScheduler:
         self._realized[key] = task
         return task
 
-    def _start(self, problem: TrajectoryProblem, fastest: TrajectoryProblem) -> Motion:
-        """The motion a task's solve starts from: the time-optimal one; for the shared
-        DC bus, the energy-loss optimum started from it. A motion's shared-bus loss never
-        exceeds its energy loss (max(Σ_j p_j, 0) ≤ Σ_j max(p_j, 0)), so that start is
-        already as good as the energy-loss schedule's motion, where the time-scaled
-        start costs about 2.5× as much and a four-sector shared-bus solve from it often
-        ends at the budget near it (README, the cell demo)."""
-        start = self.planner.plan(fastest, None)
+    def _plan_from(self, problem: TrajectoryProblem, warm: Motion | None) -> Motion:
+        """The solve of ``problem`` from ``warm`` (a motion of the same task); from
+        ``_start`` where there is none, or the solve from it fails."""
+        if warm is not None:
+            try:
+                return self.planner.plan(problem, warm)
+            except PlanningFailed as error:
+                log.info('a solve from a neighbouring motion failed (%s); starting again '
+                         'from the time-optimal motion', error)
+        return self.planner.plan(problem, self._start(problem))
+
+    def _start(self, problem: TrajectoryProblem) -> Motion:
+        """The motion a task's solve starts from where it has none of its own: the
+        time-optimal one, time-scaled (feasible, where the default initial guess of a
+        four-sector motion often is not); for the shared DC bus, the energy-loss optimum
+        started from it. A motion's shared-bus loss never exceeds its energy loss
+        (max(Σ_j p_j, 0) ≤ Σ_j max(p_j, 0)), so that start is already as good as the
+        energy-loss schedule's motion, where the time-scaled start costs about 2.5× as
+        much and a four-sector shared-bus solve from it often ends at the budget near it
+        (README, the cell demo)."""
+        start = self.planner.plan(dataclasses.replace(problem, objective=Objective.TIME,
+                                                      duration=Duration.free()), None)
         if self.objective is Objective.ENERGY_LOSS_SHARED_BUS:
             start = self.planner.plan(dataclasses.replace(problem,
                                                           objective=Objective.ENERGY_LOSS),
