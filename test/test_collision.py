@@ -10,6 +10,7 @@ Configurations where a pair's segments intersect (capsules more than a radius de
 each other) have no unique normal and are skipped.
 """
 import dataclasses
+import time
 
 import numpy as np
 import pinocchio as pin
@@ -21,7 +22,8 @@ from energy_planner.geometry import collision_model_from_config, obstacles_from_
 from energy_planner.trajectory.collision import CollisionGeometry, min_distance_between
 from energy_planner.trajectory.objective import Objective
 from energy_planner.trajectory.optimizer import (CLEARANCE_TOLERANCE_M, COLLISION_ROW_SCALE_M,
-                                                 COLLISION_SOFTMIN_M, TrajectoryOptimizer,
+                                                 COLLISION_SOFTMIN_M, FEASIBILITY_TOLERANCE,
+                                                 NEAR_FEASIBLE_TOLERANCE, TrajectoryOptimizer,
                                                  check_clearance, plan)
 from energy_planner.trajectory.problem import (Duration, SolverOptions, TrajectoryProblem,
                                                Waypoint)
@@ -173,6 +175,35 @@ def test_a_warm_start_that_passes_the_independent_check_is_a_result(ur10, monkey
     beyond = within.copy()
     beyond[bounded.layout.duration[0]] = 1.8
     assert plan(bounded, initial=beyond).status.value == 'timeout'
+
+
+@pytest.mark.parametrize('shortfall', [0.0, 1e-5])
+def test_a_solve_returns_the_cheapest_point_it_evaluated_within_the_rows(ur10, monkeypatch,
+                                                                          shortfall):
+    """Cut off by its deadline, a solve returns the cheapest of every point it evaluated
+    (its start included) that satisfies every row, not the last one of its run; where
+    none does (here: with every row taken as violated by 10⁻⁵ more), the cheapest within
+    NEAR_FEASIBLE_TOLERANCE of them, for the independent check to decide."""
+    violations = TrajectoryOptimizer.violations
+    monkeypatch.setattr(TrajectoryOptimizer, 'violations', lambda self, x: (
+        violations(self, x)[0] + shortfall, violations(self, x)[1]))
+    problem = clearance_problem(ur10, margin=0.1)
+    optimizer = TrajectoryOptimizer(problem)
+    seen = []
+    start = problem.layout.initial_guess()
+    x, _ = optimizer.solve(start, time.monotonic() + 1.0, feedback=seen.append)
+    feasible, near = [], []
+    for point in [start] + [p.x for p in seen]:
+        inequality, equality = optimizer.violations(point)
+        if equality <= FEASIBILITY_TOLERANCE:
+            if inequality <= FEASIBILITY_TOLERANCE:
+                feasible.append(point)
+            elif inequality <= NEAR_FEASIBLE_TOLERANCE:
+                near.append(point)
+    assert bool(feasible) == (shortfall == 0.0)
+    assert feasible or near, 'no point within the rows after 1 s'
+    cheapest = min(feasible or near, key=lambda point: optimizer.evaluate(point).cost)
+    np.testing.assert_array_equal(x, cheapest)
 
 
 def test_a_waypoint_closer_than_the_margin_is_infeasible(ur10):

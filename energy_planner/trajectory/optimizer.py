@@ -68,6 +68,12 @@ WORKING_MARGIN_HULL = np.inf
 GROWTH_MARGIN = 0.03
 # A point counts as feasible when no row is violated by more than this.
 FEASIBILITY_TOLERANCE = 1e-6
+# A solve that sees no feasible point returns the cheapest one whose inequality rows are
+# violated by at most this (and its equalities by FEASIBILITY_TOLERANCE), for the
+# independent check to decide: a ratio 1 + 10⁻⁴, a clearance 10 µm inside the margin,
+# a tenth of what that check accepts (LIMIT_TOLERANCE, CLEARANCE_TOLERANCE_M). SLSQP
+# often approaches a clearance row's boundary from outside for its whole budget.
+NEAR_FEASIBLE_TOLERANCE = 1e-4
 FTOL_REL = 1e-8
 XTOL_REL = 1e-8
 # Clearance rows c = (m − d) / COLLISION_ROW_SCALE_M ≤ 0: of order one, like the ratios.
@@ -627,11 +633,13 @@ class TrajectoryOptimizer:
     def max_violation(self, x: np.ndarray) -> float:
         """Largest violation over every inequality row (not only the working set) and the
         equalities, in the rows' scaled units."""
-        ev = self.evaluate(x)
-        violation = max(float(ev.inequality.max(initial=0.0)), 0.0)
-        if len(self.b_eq):
-            violation = max(violation, float(np.abs(self.a_eq @ x - self.b_eq).max()))
-        return violation
+        return max(self.violations(x))
+
+    def violations(self, x: np.ndarray) -> tuple[float, float]:
+        """(largest violation of an inequality row, of an equality), scaled units."""
+        inequality = max(float(self.evaluate(x).inequality.max(initial=0.0)), 0.0)
+        equality = float(np.abs(self.a_eq @ x - self.b_eq).max()) if len(self.b_eq) else 0.0
+        return inequality, equality
 
     def gauss_newton_hessian(self, x: np.ndarray) -> np.ndarray:
         """H ≈ ∇²J(x) from the squares in the integrand, shape (len(x), len(x)):
@@ -680,42 +688,42 @@ class TrajectoryOptimizer:
         own start, where the clearances held) instead when the run ended with a pair more
         than COLLISION_RESTART_M inside the collision margin.
 
-        Returns the best point seen that satisfies every row, x0 included (None if none),
-        and the stopping reason.
+        Returns the cheapest point seen (at any evaluation, x0 included) that satisfies
+        every row; where none does, the cheapest within NEAR_FEASIBLE_TOLERANCE (None if
+        neither); and the stopping reason.
         """
         lower, upper = self.layout.bounds()
         x = np.clip(x0, lower, upper)
         self.set_working_set(x, WORKING_MARGIN, WORKING_MARGIN_HULL, COLLISION_WORKING_BAND_M)
         reason = 'not started'
-        best_x, best_cost = None, np.inf
-        if self.max_violation(x) <= FEASIBILITY_TOLERANCE:
-            # A feasible start (e.g. a time-scaled neighbouring solution) is a result in
-            # itself: a solve that runs out of time in infeasible iterates returns it.
-            best_x, best_cost = x, self.evaluate(x).cost
+        # A feasible start (e.g. a time-scaled neighbouring solution) is a result in
+        # itself: a solve that runs out of time in infeasible iterates returns it.
+        best = _Incumbent()
+        best.offer(self, x)
         while True:
             start = x
             candidate, reason = self._solve_working_set(x, deadline, feedback, cancel,
-                                                        counter if counter is not None else [0])
+                                                        counter if counter is not None else [0],
+                                                        best)
             if candidate is not None:
-                ev = self.evaluate(candidate)
-                if self.max_violation(candidate) <= FEASIBILITY_TOLERANCE and ev.cost < best_cost:
-                    best_x, best_cost = candidate, ev.cost
+                best.offer(self, candidate)
                 x = candidate
             if candidate is None or reason in ('canceled', 'time budget reached') or \
                     not self.set_working_set(x, GROWTH_MARGIN,
                                              collision_band_m=COLLISION_GROWTH_BAND_M):
-                return best_x, reason
+                return best.x, reason
             if self._clearance_violation(x) > COLLISION_RESTART_M:
                 # SLSQP rarely finds its way out from deep inside another body: resume
                 # from the best feasible point, or from this run's start where the
                 # clearances held, with the rows that just joined.
-                if best_x is not None:
-                    x = best_x
+                if best.feasible is not None:
+                    x = best.feasible[1]
                 elif self._clearance_violation(start) <= 0.0:
                     x = start
 
-    def _solve_working_set(self, x0, deadline, feedback, cancel, counter):
-        """One SLSQP run on the working set, in preconditioned variables
+    def _solve_working_set(self, x0, deadline, feedback, cancel, counter, best):
+        """One SLSQP run on the working set (every evaluated point offered to ``best``),
+        in preconditioned variables
         x = x₀ + S y with Sᵀ H S = I for the Gauss–Newton Hessian H at x₀, so that the
         solver's initial quasi-Newton model (the identity) is already close to the
         curvature of the problem. Box bounds would not survive the change of variables;
@@ -755,6 +763,7 @@ class TrajectoryOptimizer:
             ev = self.evaluate(x)
             counter[0] += 1
             last['x'] = x
+            best.offer(self, x)
             if feedback is not None:
                 feedback(Progress(counter[0], ev.cost, self.max_violation(x),
                                   time.monotonic() - started, x.copy()))
@@ -805,6 +814,29 @@ _RESULT_NAMES = {
     nlopt.MAXEVAL_REACHED: 'evaluation limit reached',
     nlopt.MAXTIME_REACHED: 'time budget reached',
 }
+
+
+@dataclass
+class _Incumbent:
+    """The cheapest points a solve has seen: (cost, x) satisfying every row
+    (``feasible``), and within NEAR_FEASIBLE_TOLERANCE of them (``near``)."""
+
+    feasible: tuple | None = None
+    near: tuple | None = None
+
+    def offer(self, optimizer: 'TrajectoryOptimizer', x: np.ndarray) -> None:
+        inequality, equality = optimizer.violations(x)
+        if equality > FEASIBILITY_TOLERANCE or inequality > NEAR_FEASIBLE_TOLERANCE:
+            return
+        cost = optimizer.evaluate(x).cost
+        tier = 'feasible' if inequality <= FEASIBILITY_TOLERANCE else 'near'
+        if getattr(self, tier) is None or cost < getattr(self, tier)[0]:
+            setattr(self, tier, (cost, x.copy()))
+
+    @property
+    def x(self) -> np.ndarray | None:
+        chosen = self.feasible or self.near
+        return None if chosen is None else chosen[1]
 
 
 class _Infeasible(Exception):
