@@ -1,8 +1,9 @@
 """Benchmark of the collision clearance (issue 7) on the reference problems P1–P7.
 
-Every problem with default ``SolverOptions`` twice: collisions off (the default) and on
-(the shipped UR10 capsule model, margin ``DEFAULT_COLLISION_MARGIN_M``; the reference
-problems have no obstacles, so these are the self-collision pairs): the referee's cost,
+Every problem with default ``SolverOptions`` twice: collisions off (the problem file's
+robot has no collision model) and on (the shipped UR10 capsule model, margin
+``DEFAULT_COLLISION_MARGIN_M``; the reference problems have no obstacles, so these are
+the self-collision pairs): the referee's cost,
 the solve time and the minimum clearance by the dense check of ``optimizer.check_clearance``
 (for the plans without constraints, too). Then:
 
@@ -56,7 +57,7 @@ REFERENCE_PROBLEM = 'P1-effort-fixed'
 P1_TARGET = 0.10                      # relative cost over the best collision-free reference
 EVALUATION_REPEATS = 20
 DISTANCE_SAMPLES = 500
-OFF = SolverOptions()
+OFF = SolverOptions(check_collisions=False)
 ON = SolverOptions(check_collisions=True)
 
 
@@ -108,9 +109,9 @@ def _reference(bare, checked, starts: int) -> dict:
 
 def _cell_task() -> dict:
     cell = load_cell('pick_and_place')
-    bare = cell.task_problem(0, Objective.ENERGY_LOSS, from_home=True)
-    checked = dataclasses.replace(bare, options=dataclasses.replace(
-        bare.options, check_collisions=True))
+    checked = cell.task_problem(0, Objective.ENERGY_LOSS, from_home=True)
+    bare = dataclasses.replace(checked, options=dataclasses.replace(
+        checked.options, check_collisions=False))
     return {'off': _record(plan(bare), checked), 'on': _record(plan(checked), checked),
             'obstacles': [o.name for o in checked.robot.collision.obstacles],
             'options': dataclasses.asdict(checked.options)}
@@ -272,8 +273,8 @@ def markdown(data) -> str:
         common.machine_line(data['machine']), '',
         f'The reference problems with the shipped UR10 capsule model (self pairs; the problems '
         f'have no obstacles), margin {margin:g} m, default options otherwise; "off" is the '
-        f'default plan, without the clearance rows, whose clearance the same dense check '
-        f'measures. Clearance: the minimum signed distance of a checked pair [m] (negative: '
+        f'plan without the clearance rows (the problem file\'s robot has no collision '
+        f'model), whose clearance the same dense check measures. Clearance: the minimum signed distance of a checked pair [m] (negative: '
         f'capsules overlap).', '',
         common.table(['problem', 'cost off', 'solve off [s]', 'clearance off', 'closest off',
                       'status on', 'cost on', 'change', 'solve on [s]', 'clearance on',

@@ -83,7 +83,10 @@ CACHE_TARGET_S = 1e-3
 
 THROUGHPUT_GOALS = 4
 THROUGHPUT_WORKERS = (1, 2)
-THROUGHPUT_OPTIONS = SolverOptions(interior_control_points=3, quadrature_points=16)
+# The reference problems without collision clearance (their robot has no collision
+# model; the workers' UR10 has one), as the rest of this benchmark solves them.
+THROUGHPUT_OPTIONS = SolverOptions(interior_control_points=3, quadrature_points=16,
+                                   check_collisions=False)
 THROUGHPUT_TIMEOUT_S = 900.0         # all goals of one configuration
 STALL_TIMEOUT_S = 60.0               # no feedback and no result for this long: stalled
 SERVER_TIMEOUT_S = 60.0              # the nodes' action servers to appear

@@ -139,23 +139,22 @@ def test_task_keys_ignore_duration_and_noise_but_not_the_task(ur10):
     loaded = TrajectoryProblem(ur10.with_payload(Payload(2.0)), (Waypoint(A), Waypoint(B)))
     lossy = TrajectoryProblem(ur10, (Waypoint(A), Waypoint(B)), Objective.ENERGY_LOSS)
     finer = TrajectoryProblem(ur10, (Waypoint(A), Waypoint(B)), options=SMALL)
-    checked = TrajectoryProblem(ur10, (Waypoint(A), Waypoint(B)),
-                                options=SolverOptions(check_collisions=True))
+    unchecked = TrajectoryProblem(ur10, (Waypoint(A), Waypoint(B)),
+                                  options=SolverOptions(check_collisions=False))
     wider = TrajectoryProblem(ur10, (Waypoint(A), Waypoint(B)),
-                              options=SolverOptions(check_collisions=True,
-                                                    collision_margin_m=0.05))
+                              options=SolverOptions(collision_margin_m=0.05))
     walled = TrajectoryProblem(ur10, (Waypoint(A), Waypoint(B)), obstacles=(
         Obstacle('wall', BOX, pin.SE3(np.eye(3), np.array([1.5, 0.0, 0.5])), (0.1, 2.0, 1.0)),))
-    variants = (base, moved, loaded, lossy, finer, checked, wider, walled)
+    variants = (base, moved, loaded, lossy, finer, unchecked, wider, walled)
     assert len({cache_key(p) for p in variants}) == len(variants)
     assert task_hash(finer) == task_hash(base)               # solver settings: key only
-    assert task_hash(checked) == task_hash(wider) == task_hash(base) != task_hash(walled)
-    # Without a model the margin does not shape the costs.
+    assert task_hash(unchecked) == task_hash(wider) == task_hash(base) != task_hash(walled)
+    # Without a model the collision options do not shape the costs.
     bare = ur10.with_collision(None)
-    assert cache_key(TrajectoryProblem(bare, (Waypoint(A), Waypoint(B)))) == cache_key(
-        TrajectoryProblem(bare, (Waypoint(A), Waypoint(B)),
-                          options=SolverOptions(check_collisions=True,
-                                                collision_margin_m=0.05)))
+    keys = {cache_key(TrajectoryProblem(bare, (Waypoint(A), Waypoint(B)), options=options))
+            for options in (SolverOptions(), SolverOptions(check_collisions=False),
+                            SolverOptions(collision_margin_m=0.05))}
+    assert len(keys) == 1
 
 
 @pytest.mark.parametrize('objective, duration', [(Objective.EFFORT, 2.0),

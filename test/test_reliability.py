@@ -1310,6 +1310,8 @@ def test_a_cache_file_of_another_kind_stops_cost_model_and_is_left_untouched(tmp
     pytest.param('trajectory_service', 'sample_period_s:=0.0', marks=LONG_ONLY),
     pytest.param('trajectory_service', 'max_pending_requests:=0', marks=LONG_ONLY),
     pytest.param('trajectory_service', 'time_budget_s:=soon', marks=LONG_ONLY),
+    pytest.param('trajectory_service', 'collision_margin_m:=2.0', marks=LONG_ONLY),
+    pytest.param('trajectory_service', 'check_collisions:=maybe', marks=LONG_ONLY),
     pytest.param('cost_model', 'long_time_factor:=0.5', marks=LONG_ONLY),
     pytest.param('cost_model', 'value_weight:=2.0', marks=LONG_ONLY),
 ])

@@ -68,6 +68,12 @@ class TrajectoryServiceNode(Node):
                                                                'a plan [s]'))
         self.declare_parameter('starts', defaults.starts, ParameterDescriptor(
             description='Initial guesses tried per plan while the budget lasts'))
+        self.declare_parameter('check_collisions', defaults.check_collisions,
+                               ParameterDescriptor(description='Default collision clearance '
+                                                               'for robots with a collision '
+                                                               'model'))
+        self.declare_parameter('collision_margin_m', defaults.collision_margin_m,
+                               ParameterDescriptor(description='Default clearance margin [m]'))
         self.declare_parameter('sample_period_s', 0.01, ParameterDescriptor(
             description='Default period of the returned trajectory points [s]'))
         self.declare_parameter('max_pending_requests', 16, ParameterDescriptor(
@@ -79,7 +85,9 @@ class TrajectoryServiceNode(Node):
                 interior_control_points=self.get_parameter('interior_control_points').value,
                 quadrature_points=self.get_parameter('quadrature_points').value,
                 time_budget_s=self.get_parameter('time_budget_s').value,
-                starts=self.get_parameter('starts').value)
+                starts=self.get_parameter('starts').value,
+                check_collisions=self.get_parameter('check_collisions').value,
+                collision_margin_m=self.get_parameter('collision_margin_m').value)
         self.defaults = conversions.RequestDefaults(
             options=options, sample_period_s=self.get_parameter('sample_period_s').value)
         self.max_pending = self.get_parameter('max_pending_requests').value

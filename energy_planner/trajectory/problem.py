@@ -119,9 +119,8 @@ class SolverOptions:
         check_collisions: Keep every checked pair of the robot's collision model (and
             the problem's obstacles) at least ``collision_margin_m`` apart
             (``trajectory.collision``); without effect for a robot without a model (e.g.
-            one built from the limits and motors of a problem file). Off by default: with
-            it on, the cell's four-sector cost-model builds found no feasible point
-            within their budgets (README, collision clearance).
+            one built from the limits and motors of a problem file), so on by default
+            for every robot that ships one: a plan that collides is worse than none.
         collision_margin_m: The clearance margin m [m], in (0, 1].
     """
 
@@ -131,7 +130,7 @@ class SolverOptions:
     smoothing_w: float = 0.05
     starts: int = 1
     hull_refinement: int = DEFAULT_HULL_REFINEMENT
-    check_collisions: bool = False
+    check_collisions: bool = True
     collision_margin_m: float = DEFAULT_COLLISION_MARGIN_M
 
     def __post_init__(self):
