@@ -63,8 +63,9 @@ def _isolate_dds() -> None:
 # --- requests ----------------------------------------------------------------------------
 
 def small_problem(seed: int, *, duration_s: float = 2.0, budget_s: float = 2.0):
-    """A small given-duration problem (k = 3, 8 Gauss points, no baseline) from A to a
-    point near B, different per seed: tens of milliseconds of solving."""
+    """A small given-duration problem (k = 3, 8 Gauss points, no baseline, no collision
+    clearance, as docs/RELIABILITY.md measured it) from A to a point near B, different per
+    seed: tens of milliseconds of solving."""
     from energy_planner_msgs.msg import TrajectoryProblem, Waypoint
     rng = random.Random(seed)
     goal = [b + rng.uniform(-0.2, 0.2) for b in B]
@@ -77,12 +78,14 @@ def small_problem(seed: int, *, duration_s: float = 2.0, budget_s: float = 2.0):
     msg.options.time_budget_s = budget_s
     msg.options.sample_period_s = 0.05
     msg.options.skip_baseline = True
+    msg.options.collisions = msg.options.COLLISIONS_OFF
     return msg
 
 
 def sized_problem(waypoints: int, k: int, quadrature: int, budget_s: float,
                   objective: int = 1):
-    """A free-duration problem alternating A, B over ``waypoints`` waypoints."""
+    """A free-duration problem alternating A, B over ``waypoints`` waypoints (no collision
+    clearance)."""
     from energy_planner_msgs.msg import TrajectoryProblem, Waypoint
     msg = TrajectoryProblem(robot_id='ur10', objective=objective,
                             duration_mode=TrajectoryProblem.DURATION_FREE)
@@ -92,6 +95,7 @@ def sized_problem(waypoints: int, k: int, quadrature: int, budget_s: float,
     msg.options.time_budget_s = budget_s
     msg.options.sample_period_s = 0.05
     msg.options.skip_baseline = True
+    msg.options.collisions = msg.options.COLLISIONS_OFF
     return msg
 
 
