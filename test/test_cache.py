@@ -1,6 +1,7 @@
 """The SQLite cost-model cache: round trips, refusal of foreign files, crash safety,
 sharing between threads and processes."""
 import inspect
+import json
 import multiprocessing
 import os
 import random
@@ -113,7 +114,9 @@ def test_models_persist_across_reopen(path):
             assert reopened.get_metadata(key) == {'task_id': f'task-{key}', 'i': key}
 
 
-def test_put_under_an_existing_key_replaces_model_metadata_and_task(path):
+def test_put_under_an_existing_key_replaces_model_and_metadata_and_adds_the_task(path):
+    """A key is one task's model (its hash is in the key): an id that named it keeps
+    naming the rebuilt model."""
     first, second = make_model(1), make_model(2)
     with CostModelCache(path) as cache:
         cache.put('k', first, {'task_id': 'a', 'version': 1})
@@ -121,9 +124,52 @@ def test_put_under_an_existing_key_replaces_model_metadata_and_task(path):
         assert len(cache) == 1 and cache.keys() == ['k']
         assert_same_model(cache.get('k'), second)
         assert cache.get_metadata('k') == {'task_id': 'b', 'version': 2}
-        assert cache.find_task('a') == [] and cache.find_task('b') == ['k']
+        assert cache.find_task('a') == ['k'] and cache.find_task('b') == ['k']
     with CostModelCache(path) as reopened:
         assert_same_model(reopened.get('k'), second)
+
+
+def test_a_model_asked_for_under_another_task_id_is_found_by_it(path):
+    with CostModelCache(path) as cache:
+        cache.put('k1', make_model(1), {'task_id': 'pick'})
+        cache.put('k2', make_model(2), {'task_id': 'place'})
+        cache.name_task('k1', 'place')          # the same task as k1, asked for as 'place'
+        assert cache.find_task('place') == ['k1', 'k2']
+        assert cache.find_task('pick') == ['k1']
+        assert cache.get_metadata('k1') == {'task_id': 'pick'}
+        with pytest.raises(InvalidRequestError, match='key'):
+            cache.name_task('missing', 'pick')
+        assert cache.find_task('pick') == ['k1']
+    with CostModelCache(path) as reopened:
+        assert reopened.find_task('place') == ['k1', 'k2']
+
+
+def test_a_schema_1_file_is_upgraded_keeping_every_model_and_task(path):
+    """A cache written before the table of task ids (schema 1: one task id per model,
+    in the model's row) opens with every model and finds each by its task id."""
+    path.parent.mkdir(parents=True)
+    old = sqlite3.connect(path, isolation_level=None)
+    old.execute('PRAGMA journal_mode=WAL')
+    old.execute('CREATE TABLE cost_models (key TEXT PRIMARY KEY NOT NULL, model TEXT NOT '
+                'NULL, metadata TEXT NOT NULL, task_id TEXT, revision INTEGER NOT NULL, '
+                'stored_at_unix_s REAL NOT NULL)')
+    old.execute('CREATE INDEX cost_models_by_task ON cost_models (task_id, revision)')
+    for revision, (key, task) in enumerate([('m', 'pick'), ('z', None), ('a', 'pick')], 1):
+        old.execute('INSERT INTO cost_models VALUES (?, ?, ?, ?, ?, 0.0)',
+                    (key, json.dumps(make_model(revision).to_dict()),
+                     json.dumps({'task_id': task}), task, revision))
+    old.execute(f'PRAGMA application_id = {APPLICATION_ID}')
+    old.execute('PRAGMA user_version = 1')
+    old.close()
+    with CostModelCache(path) as cache:
+        assert cache.keys() == ['a', 'm', 'z']
+        assert_same_model(cache.get('m'), make_model(1))
+        assert cache.find_task('pick') == ['a', 'm']
+        cache.name_task('z', 'pick')
+        assert cache.find_task('pick') == ['z', 'a', 'm']
+    raw = sqlite3.connect(path)
+    assert raw.execute('PRAGMA user_version').fetchone()[0] == SCHEMA_VERSION == 2
+    raw.close()
 
 
 def test_find_task_lists_keys_newest_first(path):

@@ -32,8 +32,10 @@ def session(tmp_path_factory):
     cache = tmp_path_factory.mktemp('cache') / 'models.sqlite'
 
     def worker(context):
-        return TrajectoryServiceNode(context=context,
-                                     parameter_overrides=[Parameter('time_budget_s', value=30.0)])
+        # The node's mechanics, without clearance (clearance over ROS:
+        # test_collision_conversions, test_cell_nodes).
+        return TrajectoryServiceNode(context=context, parameter_overrides=[
+            Parameter('time_budget_s', value=30.0), Parameter('check_collisions', value=False)])
 
     def cost_model(context):
         return CostModelNode(context=context,

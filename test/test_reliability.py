@@ -1097,16 +1097,15 @@ def test_an_unusable_warm_start_is_no_internal_error(planner):
     assert response.success or response.error_code.value in SOLVER_FAILURES, response.message
 
 
-@pytest.mark.xfail(strict=True, reason='open: the cache indexes one task_id per model, so a '
-                                       'task answered from the cache under a new task_id is '
-                                       'not found by it (needs a task table in '
-                                       'scheduling/cache.py)')
 def test_a_task_built_from_the_cache_is_found_by_its_task_id(builder, known_model):
     _, answer = build_goal(builder, BuildCostModel.Goal(task_id='same task, another id',
                                                         problem=KNOWN_TASK))
     assert answer.result.success and answer.result.from_cache
+    assert answer.result.model.task_id == 'same task, another id'
     response = get_model(builder, GetCostModel.Request(task_id='same task, another id'))
     assert response.success, response.message
+    assert response.model.key == answer.result.model.key
+    assert response.model.task_id == 'same task, another id'
 
 
 def test_a_long_t_max_is_built(builder):

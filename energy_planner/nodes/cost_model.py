@@ -248,10 +248,13 @@ class CostModelNode(Node):
                                                   'a cost model needs an energy objective')
         return problem, cache_key(problem)
 
-    def _model_msg(self, key, model, metadata):
+    def _model_msg(self, key, model, metadata, task_id=''):
+        """The CostModel message, with the task id it was asked for (default: the one it
+        was built for)."""
         return conversions.cost_model_to_msg(
-            model, robot_id=metadata['robot_id'], task_id=metadata['task_id'], key=key,
-            objective=Objective(metadata['objective']), built_at_ns=metadata['built_at_ns'])
+            model, robot_id=metadata['robot_id'], task_id=task_id or metadata['task_id'],
+            key=key, objective=Objective(metadata['objective']),
+            built_at_ns=metadata['built_at_ns'])
 
     # --- service -------------------------------------------------------------------------
 
@@ -269,7 +272,8 @@ class CostModelNode(Node):
                                     if not request.problem.waypoints else
                                     f'no cost model built for this task (key {key})')
                 return response
-            response.model = self._model_msg(key, model, self.cache.get_metadata(key))
+            response.model = self._model_msg(key, model, self.cache.get_metadata(key),
+                                             request.task_id)
             response.success = True
             response.error_code = ErrorCode(value=ErrorCode.SUCCESS)
             response.message = 'from cache'
@@ -318,7 +322,10 @@ class CostModelNode(Node):
                 raise InvalidRequestError('value_weight', 'must be in [0, 1]')
             cached = None if goal.rebuild else self.cache.get(key)
             if cached is not None:
-                result.model = self._model_msg(key, cached, self.cache.get_metadata(key))
+                if goal.task_id:
+                    self.cache.name_task(key, goal.task_id)     # get_cost_model finds it
+                result.model = self._model_msg(key, cached, self.cache.get_metadata(key),
+                                               goal.task_id)
                 result.from_cache = True
                 return finish(ErrorCode.SUCCESS, 'from cache')
 

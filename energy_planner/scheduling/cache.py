@@ -23,7 +23,9 @@ The file is marked as ours by ``PRAGMA application_id`` = :data:`APPLICATION_ID`
 schema by ``PRAGMA user_version`` = :data:`SCHEMA_VERSION`. A file that is not an SQLite
 database, belongs to another application or has a newer schema is refused with a
 :class:`CacheError` and left as it was; only a missing file, an empty (0-byte) file or an
-SQLite database with no tables and no application id is initialized.
+SQLite database with no tables and no application id is initialized. A file of schema 1
+(one task id per model) is brought to schema 2 (the table of task ids) in one
+transaction when it is opened.
 """
 from __future__ import annotations
 
@@ -42,20 +44,33 @@ from energy_planner.scheduling.cost_model import CostModel
 logger = logging.getLogger(__name__)
 
 APPLICATION_ID = 0x4550434D     # b'EPCM': energy_planner cost models
-SCHEMA_VERSION = 1
+SCHEMA_VERSION = 2
 BUSY_TIMEOUT_S = 10.0
 TABLE = 'cost_models'
+TASKS = 'task_ids'
 
 _SCHEMA = f"""
 CREATE TABLE {TABLE} (
     key TEXT PRIMARY KEY NOT NULL,
     model TEXT NOT NULL,                -- JSON of CostModel.to_dict()
     metadata TEXT NOT NULL,             -- JSON object given to put()
-    task_id TEXT,                       -- metadata['task_id'], for find_task()
-    revision INTEGER NOT NULL,          -- increases with every put: orders 'newest first'
+    task_id TEXT,                       -- metadata['task_id']
+    revision INTEGER NOT NULL,          -- increases with every put
     stored_at_unix_s REAL NOT NULL
 );
 CREATE INDEX {TABLE}_by_task ON {TABLE} (task_id, revision);
+"""
+# Schema 2: every task id a model was built or asked for under, for find_task().
+_TASKS_SCHEMA = f"""
+CREATE TABLE {TASKS} (
+    task_id TEXT NOT NULL,
+    key TEXT NOT NULL REFERENCES {TABLE} (key),
+    revision INTEGER NOT NULL,          -- increases with every naming: orders 'newest first'
+    PRIMARY KEY (task_id, key)
+);
+CREATE INDEX {TASKS}_by_revision ON {TASKS} (task_id, revision);
+INSERT INTO {TASKS} (task_id, key, revision)
+    SELECT task_id, key, revision FROM {TABLE} WHERE task_id IS NOT NULL;
 """
 
 _SQLITE_MAGIC = b'SQLite format 3\x00'
@@ -117,8 +132,11 @@ class CostModelCache:
         try:
             # The header may be stale while another process holds commits in the WAL, so
             # this is the authoritative check.
-            if _inspect(connection, self.path) == 'empty':
+            state = _inspect(connection, self.path)
+            if state == 'empty':
                 self._initialize(connection)
+            elif state == 'schema 1':
+                self._upgrade(connection)
             _write_ahead_log(connection)
             connection.execute('PRAGMA synchronous=FULL')
         except CacheError:
@@ -137,12 +155,26 @@ class CostModelCache:
         try:
             # Another process may have initialized the file since we looked.
             if _inspect(connection, self.path) == 'empty':
-                for statement in _SCHEMA.split(';'):
-                    if statement.strip():
-                        connection.execute(statement)
+                _execute(connection, _SCHEMA + _TASKS_SCHEMA)
                 connection.execute(f'PRAGMA application_id={APPLICATION_ID}')
                 connection.execute(f'PRAGMA user_version={SCHEMA_VERSION}')
                 logger.info('created cost-model cache %s', self.path)
+            connection.execute('COMMIT')
+        except BaseException:
+            if connection.in_transaction:
+                connection.execute('ROLLBACK')
+            raise
+
+    def _upgrade(self, connection: sqlite3.Connection) -> None:
+        """Schema 1 → 2: the table of task ids, filled with each model's own."""
+        _write_ahead_log(connection)
+        connection.execute('BEGIN IMMEDIATE')
+        try:
+            if _inspect(connection, self.path) == 'schema 1':    # not upgraded since
+                _execute(connection, _TASKS_SCHEMA)
+                connection.execute(f'PRAGMA user_version={SCHEMA_VERSION}')
+                logger.info('upgraded cost-model cache %s to schema %d', self.path,
+                            SCHEMA_VERSION)
             connection.execute('COMMIT')
         except BaseException:
             if connection.in_transaction:
@@ -204,8 +236,8 @@ class CostModelCache:
             key: Non-empty string computed by the caller.
             model: The cost model.
             metadata: JSON-serializable mapping, e.g. robot_id, task_id, built_at, build
-                time, solver settings. Its ``task_id`` (if any) is indexed for
-                :meth:`find_task`.
+                time, solver settings. Its ``task_id`` (if any) names the model for
+                :meth:`find_task`, beside the ids that named it before.
 
         Raises:
             InvalidRequestError: Bad key, model or metadata; nothing is stored.
@@ -238,6 +270,8 @@ class CostModelCache:
                         f'INSERT OR REPLACE INTO {TABLE} (key, model, metadata, task_id, '
                         f'revision, stored_at_unix_s) VALUES (?, ?, ?, ?, ?, ?)',
                         (key, model_json, metadata_json, task_id, revision, time.time()))
+                    if task_id is not None:
+                        _name(connection, key, task_id)
                     connection.execute('COMMIT')
                 except BaseException:
                     if connection.in_transaction:
@@ -247,9 +281,35 @@ class CostModelCache:
                 raise CacheError(f'{self.path}: {key}', f'cannot store: {error}') from error
         logger.debug('stored cost model %s in %s', key, self.path)
 
+    def name_task(self, key: str, task_id: str) -> None:
+        """Let ``task_id`` find the model stored under ``key`` (:meth:`find_task`), as the
+        newest of its keys: a task asked for under another id is answered from the cache.
+
+        Raises:
+            InvalidRequestError: No model is stored under ``key``.
+            CacheError: The write failed; nothing is changed.
+        """
+        with self._lock:
+            connection = self._conn()
+            try:
+                connection.execute('BEGIN IMMEDIATE')
+                try:
+                    if connection.execute(f'SELECT 1 FROM {TABLE} WHERE key = ?',
+                                          (key,)).fetchone() is None:
+                        raise InvalidRequestError('key', f'no cost model stored under {key!r}')
+                    _name(connection, key, str(task_id))
+                    connection.execute('COMMIT')
+                except BaseException:
+                    if connection.in_transaction:
+                        connection.execute('ROLLBACK')
+                    raise
+            except sqlite3.Error as error:
+                raise CacheError(f'{self.path}: {key}', f'cannot store: {error}') from error
+
     def find_task(self, task_id: str) -> list[str]:
-        """Keys whose metadata has this ``task_id``, most recently stored first."""
-        rows = self._query(f'SELECT key FROM {TABLE} WHERE task_id = ? '
+        """Keys of the models this ``task_id`` named (stored under it, or
+        :meth:`name_task`), most recently named first."""
+        rows = self._query(f'SELECT key FROM {TASKS} WHERE task_id = ? '
                            f'ORDER BY revision DESC', (str(task_id),))
         return [key for (key,) in rows]
 
@@ -278,6 +338,21 @@ class CostModelCache:
 
     def __repr__(self) -> str:
         return f'CostModelCache({str(self.path)!r})'
+
+
+def _execute(connection: sqlite3.Connection, script: str) -> None:
+    """The statements of ``script`` inside the caller's transaction (``executescript``
+    would commit it first)."""
+    for statement in script.split(';'):
+        if statement.strip():
+            connection.execute(statement)
+
+
+def _name(connection: sqlite3.Connection, key: str, task_id: str) -> None:
+    """``task_id`` names ``key``, newest of its keys (inside the caller's transaction)."""
+    connection.execute(
+        f'INSERT OR REPLACE INTO {TASKS} (task_id, key, revision) '
+        f'SELECT ?, ?, COALESCE(MAX(revision), 0) + 1 FROM {TASKS}', (task_id, key))
 
 
 def _write_ahead_log(connection: sqlite3.Connection) -> None:
@@ -338,7 +413,8 @@ def _check_header(path: Path) -> None:
 
 
 def _inspect(connection: sqlite3.Connection, path: Path) -> str:
-    """'empty' (no application id, no tables: ours to initialize) or 'ours'; else raise."""
+    """'empty' (no application id, no tables: ours to initialize), 'schema 1' (ours, to
+    upgrade) or 'ours'; else raise."""
     # One read transaction: read one by one, the marks could predate a concurrent
     # initialization and the tables postdate it.
     own_transaction = not connection.in_transaction
@@ -358,10 +434,12 @@ def _inspect(connection: sqlite3.Connection, path: Path) -> str:
     if application_id == 0:
         raise CacheError(str(path), f'is an SQLite database of another application (no '
                                     f'application id, tables {sorted(tables)}); {_UNTOUCHED}')
-    if TABLE not in tables:
+    needed = {TABLE} if user_version == 1 else {TABLE, TASKS}
+    if not needed <= tables:
         raise CacheError(str(path), f'has energy_planner\'s application id but no table '
-                                    f'{TABLE!r} (tables {sorted(tables)}); {_UNTOUCHED}')
-    return 'ours'
+                                    f'{sorted(needed - tables)[0]!r} (tables '
+                                    f'{sorted(tables)}); {_UNTOUCHED}')
+    return 'schema 1' if user_version == 1 else 'ours'
 
 
 def _check_marks(path: Path, application_id: int, user_version: int) -> None:
