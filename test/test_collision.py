@@ -20,6 +20,7 @@ from energy_planner.cell import load_cell
 from energy_planner.errors import ConfigError, InvalidRequestError
 from energy_planner.geometry import collision_model_from_config, obstacles_from_config
 from energy_planner.trajectory.collision import CollisionGeometry, min_distance_between
+from energy_planner.trajectory import optimizer as optimizer_module
 from energy_planner.trajectory.objective import Objective
 from energy_planner.trajectory.optimizer import (CLEARANCE_TOLERANCE_M, COLLISION_ROW_SCALE_M,
                                                  COLLISION_SOFTMIN_M, FEASIBILITY_TOLERANCE,
@@ -204,6 +205,21 @@ def test_a_solve_returns_the_cheapest_point_it_evaluated_within_the_rows(ur10, m
     assert feasible or near, 'no point within the rows after 1 s'
     cheapest = min(feasible or near, key=lambda point: optimizer.evaluate(point).cost)
     np.testing.assert_array_equal(x, cheapest)
+
+
+def test_a_point_with_a_nan_is_never_a_solve_s_result(ur10):
+    """An iterate after an overflow (NaN costs and rows, which no comparison rejects)."""
+    problem = clearance_problem(ur10, margin=0.1)
+    optimizer = TrajectoryOptimizer(problem)
+    best = optimizer_module._Incumbent()
+    for broken in (np.nan, np.inf):
+        x = problem.layout.initial_guess()
+        x[0] = broken
+        with np.errstate(invalid='ignore', over='ignore'):
+            best.offer(optimizer, x)
+    assert best.x is None
+    best.offer(optimizer, problem.layout.initial_guess())
+    assert best.x is not None and np.all(np.isfinite(best.x))
 
 
 def test_a_waypoint_closer_than_the_margin_is_infeasible(ur10):

@@ -825,10 +825,13 @@ class _Incumbent:
     near: tuple | None = None
 
     def offer(self, optimizer: 'TrajectoryOptimizer', x: np.ndarray) -> None:
+        """Keep x if it is cheaper than the incumbent of its tier (written so that a
+        point with a NaN, e.g. an iterate after an overflow, is in no tier)."""
         inequality, equality = optimizer.violations(x)
-        if equality > FEASIBILITY_TOLERANCE or inequality > NEAR_FEASIBLE_TOLERANCE:
-            return
         cost = optimizer.evaluate(x).cost
+        if not (equality <= FEASIBILITY_TOLERANCE and inequality <= NEAR_FEASIBLE_TOLERANCE
+                and np.isfinite(cost) and np.all(np.isfinite(x))):
+            return
         tier = 'feasible' if inequality <= FEASIBILITY_TOLERANCE else 'near'
         if getattr(self, tier) is None or cost < getattr(self, tier)[0]:
             setattr(self, tier, (cost, x.copy()))
