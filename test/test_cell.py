@@ -25,7 +25,8 @@ from energy_planner.cell import ObjectArrival, load_cell
 from energy_planner.errors import ConfigError
 from energy_planner.scheduling.cell_journal import CellJournal
 from energy_planner.scheduling.cell_schedule import (DEFAULT_PICK_FRACTION, RETIME_STEP_S,
-                                                     CellScheduler, Motion, PlanningFailed)
+                                                     SLOWER_MARGIN, CellScheduler, Motion,
+                                                     PlanningFailed, TooShort)
 from energy_planner.scheduling.cost_model import CostModel, CostSample, ModelForm
 from energy_planner.trajectory import evaluate
 from energy_planner.trajectory.baseline import time_optimal
@@ -690,3 +691,50 @@ def test_further_pick_iterations_and_retimes_continue_from_the_task_s_own_motion
     retimed = s._realize(a1, 0, True, start + RETIME_STEP_S, 5.0, 0.0)
     assert [o for o, _, _ in planner.requests] == [Objective.TIME, Objective.ENERGY_LOSS]
     assert retimed.motion is planner.requests[1][2]
+
+
+class FastestModels(Models):
+    """C(T) = 10 T on [t_min, 4 t_min]: the least energy at the least time."""
+
+    def model(self, problem, task_id):
+        self.asked.append(task_id)
+        times = (self.t_min, self.t_min, 2.5 * self.t_min, 4 * self.t_min)
+        samples = tuple(CostSample(t, 10.0 * t, 10.0) for t in times)
+        return CostModel(ModelForm.EFFORT, np.array([0.0, 0.0, 10.0]), self.t_min,
+                         self.t_min, 4 * self.t_min, samples, 0.0)
+
+
+def test_a_task_given_less_than_its_pick_s_minimum_time_is_slowed_where_there_is_room(cell):
+    """The models promise 0.5 s; the motion to the object's pick point needs more: the
+    task is planned at (1 + SLOWER_MARGIN) times that, without a doomed solve at 0.5 s,
+    where the robot has time; on its own, such a task fails at once naming the minimum."""
+    class Recording(StretchedRuckig):
+        def __init__(self):
+            super().__init__()
+            self.fastest, self.given = [], []
+
+        def plan(self, problem, warm):
+            motion = super().plan(problem, warm)
+            if problem.objective is Objective.TIME:
+                self.fastest.append(float(motion.waypoint_times[-1]))
+            else:
+                self.given.append(problem.duration.value)
+            return motion
+
+    planner = Recording()
+    s = CellScheduler(cell, Objective.ENERGY_LOSS, FastestModels(t_min=0.5), planner)
+    s.add(_arrivals(cell)[0])
+    result = s.replan(now=-10.0)
+    (task,) = result.tasks
+    assert not result.unscheduled
+    assert planner.fastest[0] > 0.5 and 0.5 not in planner.given
+    assert task.duration_s == pytest.approx((1 + SLOWER_MARGIN) * planner.fastest[0])
+    assert task.duration_s > planner.fastest[-1]
+    assert task.predicted_energy == pytest.approx(10.0 * task.duration_s)
+
+    planner = Recording()
+    s = CellScheduler(cell, Objective.ENERGY_LOSS, FastestModels(t_min=0.5), planner)
+    a1 = _arrivals(cell)[0]
+    with pytest.raises(TooShort, match=r'0\.5 s is shorter than the time-optimal motion'):
+        s._realize(a1, 0, True, cell.start_window(0, a1)[0], 0.5, 5.0)
+    assert planner.given == []

@@ -20,7 +20,10 @@ Objects arrive on conveyor 1 (``cell.ObjectArrival``). On every re-plan, at cell
    within the cell's ``pick_tolerance_m`` (at most ``PICK_ITERATIONS`` solves, the
    first from the time-optimal motion to its pick point, each further one from the
    previous one's motion; the pick's place in the motion is learned per robot and kind
-   of task, so that the first guess is usually close).
+   of task, so that the first guess is usually close). Cost models are built for the
+   nominal pick point: a T below the time-optimal motion to the object's own pick point
+   becomes (1 + ``SLOWER_MARGIN``) times that minimum where the robot's next task leaves
+   the time, and the object is reported otherwise.
 4. Timelines: each robot holds its home pose until its first task, then runs its tasks
    and holds its place pose between them; idle energy is the holding energy
    (``evaluate.idle_energy``) of every interval without motion over the schedule's
@@ -96,6 +99,11 @@ PICK_ITERATIONS = 3
 # First guess of the pick's passing time as a fraction of the task's duration, until a
 # robot's first planned task gives its own.
 DEFAULT_PICK_FRACTION = 0.35
+# A task the dynamic program gave less time than the time-optimal motion to its pick
+# point takes (cost models are built for the nominal pick point) is planned at this much
+# more than that minimum, where its robot has the time: the longer duration moves the
+# pick point, and its minimum time with it.
+SLOWER_MARGIN = 0.05
 # Conflict resolution between robots (module docstring, point 5). Each round resolves
 # one conflict with one change and costs a clearance check of every tentative motion
 # plus up to PICK_ITERATIONS solves: twelve let about four conflicts each take a retime,
@@ -141,6 +149,16 @@ class Motion:
 
 class PlanningFailed(Exception):
     """A task's optimization failed; the message says why."""
+
+
+class TooShort(PlanningFailed):
+    """A task's given duration is below the minimum time of its motion to the pick point
+    it has (the cost model's T_min is that of the nominal pick point)."""
+
+    def __init__(self, duration_s: float, minimum_s: float):
+        super().__init__(f'infeasible: {duration_s:.4g} s is shorter than the time-optimal '
+                         f'motion to this pick point, {minimum_s:.4g} s')
+        self.minimum_s = minimum_s
 
 
 class ModelSource(Protocol):
@@ -545,11 +563,28 @@ class CellScheduler:
                         if u.task not in planned and
                         all(x.arrival is not pending[u.task] for x in unscheduled)]
         tasks = []
-        for t in sorted(result.tasks, key=lambda t: t.start_s):
-            arrival = pending[t.task]
+        chosen = sorted(result.tasks, key=lambda t: t.start_s)
+        for n, t in enumerate(chosen):
+            arrival, from_home = pending[t.task], t.first_motion and at_home[t.robot]
+            start = origin + t.start_s
             try:
-                tasks.append(self._realize(arrival, t.robot, t.first_motion and at_home[t.robot],
-                                           origin + t.start_s, t.duration_s, t.cost))
+                try:
+                    tasks.append(self._realize(arrival, t.robot, from_home, start,
+                                               t.duration_s, t.cost))
+                except TooShort as short:
+                    # Slower, where the robot's next task leaves room.
+                    duration = (1.0 + SLOWER_MARGIN) * short.minimum_s
+                    later = [origin + u.start_s for u in chosen[n + 1:] if u.robot == t.robot]
+                    if start + duration > min(later, default=math.inf):
+                        raise
+                    model = pairs[(t.robot, t.task)]
+                    cost = (model.first_cost if from_home and model.first_cost is not None
+                            else model.cost)(duration)
+                    log.info('%s, object %s: %.4g s instead of %.4g s (%s)',
+                             cell.robots[t.robot].name, arrival.object_id, duration,
+                             t.duration_s, short)
+                    tasks.append(self._realize(arrival, t.robot, from_home, start, duration,
+                                               float(cost)))
             except (PlanningFailed, EnergyPlannerError) as error:
                 unscheduled.append(Unschedulable(arrival, f'{cell.robots[t.robot].name}: '
                                                           f'the task at T = {t.duration_s:.3g} '
@@ -627,6 +662,9 @@ class CellScheduler:
         (README, the cell demo)."""
         start = self.planner.plan(dataclasses.replace(problem, objective=Objective.TIME,
                                                       duration=Duration.free()), None)
+        fastest = float(start.waypoint_times[-1])
+        if problem.duration.value < fastest:
+            raise TooShort(problem.duration.value, fastest)
         if self.objective is Objective.ENERGY_LOSS_SHARED_BUS:
             start = self.planner.plan(dataclasses.replace(problem,
                                                           objective=Objective.ENERGY_LOSS),

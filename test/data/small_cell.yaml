@@ -35,13 +35,18 @@ robots:
     place: [1.60, 1.40, 0.30]
 
 # The optimizations of the cell's tasks (four sectors each): a coarser discretization
-# than the single-motion default keeps one solve to seconds.
+# than the single-motion default keeps one solve to seconds, and without collision
+# clearance (on by default) to a few: at 10 s budgets on a loaded machine, clearance
+# solves end near their time-scaled start, above the time-optimal baseline's energy.
+# The scheduler's clearance between robots is checked either way; the shipped cell
+# plans with clearance (make demo).
 planning:
   interior_control_points: 2
   quadrature_points: 8
   hull_refinement: 1
   time_budget_s: 10.0
   sample_period_s: 0.05
+  check_collisions: false
 
 scheduling:
   n_time_points: 100                # N_t of the dynamic program
