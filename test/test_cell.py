@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import dataclasses
 import itertools
+import logging
 import math
 import re
 from pathlib import Path
@@ -738,3 +739,37 @@ def test_a_task_given_less_than_its_pick_s_minimum_time_is_slowed_where_there_is
     with pytest.raises(TooShort, match=r'0\.5 s is shorter than the time-optimal motion'):
         s._realize(a1, 0, True, cell.start_window(0, a1)[0], 0.5, 5.0)
     assert planner.given == []
+
+
+def test_tasks_the_models_promise_too_fast_are_rescheduled_with_their_least_durations(
+        cell, caplog):
+    """Models that promise 0.5 s for every task: the dynamic program packs a robot's
+    tasks back to back at 0.5 s, where the motions need seconds. Each is then scheduled
+    again with its pick point's least duration, so every object is taken, none sooner
+    than its time-optimal motion, none overlapping the next."""
+    class Recording(StretchedRuckig):
+        def __init__(self):
+            super().__init__()
+            self.fastest = []
+
+        def plan(self, problem, warm):
+            motion = super().plan(problem, warm)
+            if problem.objective is Objective.TIME:
+                self.fastest.append(float(motion.waypoint_times[-1]))
+            return motion
+
+    planner = Recording()
+    s = CellScheduler(cell, Objective.ENERGY_LOSS, FastestModels(t_min=0.5), planner)
+    arrivals = _arrivals(cell)
+    for a in arrivals:
+        s.add(a)
+    with caplog.at_level(logging.INFO, logger='energy_planner.scheduling.cell_schedule'):
+        result = s.replan(now=-10.0)
+    assert 'scheduling again' in caplog.text
+    assert not result.unscheduled and len(result.tasks) == len(arrivals)
+    for task in result.tasks:
+        assert task.duration_s >= min(planner.fastest)
+    for robot in range(len(cell.robots)):
+        mine = sorted((t for t in result.tasks if t.robot == robot), key=lambda t: t.start_s)
+        for a, b in zip(mine, mine[1:]):
+            assert a.start_s + a.duration_s <= b.start_s + 1e-9

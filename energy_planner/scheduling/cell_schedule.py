@@ -23,7 +23,8 @@ Objects arrive on conveyor 1 (``cell.ObjectArrival``). On every re-plan, at cell
    of task, so that the first guess is usually close). Cost models are built for the
    nominal pick point: a T below the time-optimal motion to the object's own pick point
    becomes (1 + ``SLOWER_MARGIN``) times that minimum where the robot's next task leaves
-   the time, and the object is reported otherwise.
+   the time; where it does not, the dynamic program is solved again with that least
+   duration for the pair (at most ``DURATION_ROUNDS`` times).
 4. Timelines: each robot holds its home pose until its first task, then runs its tasks
    and holds its place pose between them; idle energy is the holding energy
    (``evaluate.idle_energy``) of every interval without motion over the schedule's
@@ -104,6 +105,9 @@ DEFAULT_PICK_FRACTION = 0.35
 # more than that minimum, where its robot has the time: the longer duration moves the
 # pick point, and its minimum time with it.
 SLOWER_MARGIN = 0.05
+# Where the robot has not the time, the dynamic program is solved again with those
+# objects' least durations: at most this many times in all.
+DURATION_ROUNDS = 3
 # Conflict resolution between robots (module docstring, point 5). Each round resolves
 # one conflict with one change and costs a clearance check of every tentative motion
 # plus up to PICK_ITERATIONS solves: twelve let about four conflicts each take a retime,
@@ -533,62 +537,85 @@ class CellScheduler:
             except (PlanningFailed, EnergyPlannerError) as error:
                 failed[i] = f'{cell.robots[i].name}: no cost model: {error}'
                 log.error('%s', failed[i])
-        for (i, j), (lo, hi) in windows.items():
+        for (i, j) in windows:
             if i in failed:
                 reasons.setdefault(j, []).append(failed[i])
-                continue
-            model, first = models[i]
-            shortest, longest = _duration_range(model, first)
-            pairs[(i, j)] = RobotTask(cost=model, first_cost=first, start_min=lo - origin,
-                                      start_max=hi - origin, min_duration=shortest,
-                                      max_duration=longest)
-        unscheduled = [Unschedulable(pending[j], '; '.join(r)) for j, r in reasons.items()
-                       if not any(k[1] == j for k in pairs)]
-        if not pairs:
-            return [], unscheduled, True, 'no object can be taken by any robot'
-        completion = max(p.start_max + p.max_duration for p in pairs.values())
-        idle_power = tuple(evaluate.idle_energy(r.robot, r.place_configuration, 1.0,
-                                                self.objective) for r in cell.robots)
-        problem = SchedulingProblem(len(cell.robots), len(pending), pairs, completion,
-                                    self.n_time_points, idle_power)
-        optimal, message = True, ''
-        try:
-            result = schedule(problem, allow_unscheduled=True)
-        except AssumptionError as error:
-            optimal, message = False, str(error)
-            log.warning('%s', message)
-            result = schedule(problem, check=False, allow_unscheduled=True)
-        planned = {t.task for t in result.tasks}
-        unscheduled += [Unschedulable(pending[u.task], u.reason) for u in result.unscheduled
-                        if u.task not in planned and
-                        all(x.arrival is not pending[u.task] for x in unscheduled)]
-        tasks = []
-        chosen = sorted(result.tasks, key=lambda t: t.start_s)
-        for n, t in enumerate(chosen):
-            arrival, from_home = pending[t.task], t.first_motion and at_home[t.robot]
-            start = origin + t.start_s
+        # Per (robot, object): at least this duration, where the time-optimal motion to the
+        # object's own pick point takes longer than the cost model's T_min (``TooShort``).
+        minimum = {}
+        for attempt in range(DURATION_ROUNDS):
+            pairs, why = {}, {j: list(r) for j, r in reasons.items()}
+            for (i, j), (lo, hi) in windows.items():
+                if i in failed:
+                    continue
+                model, first = models[i]
+                shortest, longest = _duration_range(model, first)
+                shortest = max(shortest, minimum.get((i, j), 0.0))
+                if shortest <= longest:
+                    pairs[(i, j)] = RobotTask(cost=model, first_cost=first,
+                                              start_min=lo - origin, start_max=hi - origin,
+                                              min_duration=shortest, max_duration=longest)
+                else:
+                    why.setdefault(j, []).append(
+                        f'{cell.robots[i].name}: the motion to its pick point takes '
+                        f'{shortest:.4g} s, beyond the cost model\'s {longest:.4g} s')
+            unscheduled = [Unschedulable(pending[j], '; '.join(r)) for j, r in why.items()
+                           if not any(k[1] == j for k in pairs)]
+            if not pairs:
+                return [], unscheduled, True, 'no object can be taken by any robot'
+            completion = max(p.start_max + p.max_duration for p in pairs.values())
+            idle_power = tuple(evaluate.idle_energy(r.robot, r.place_configuration, 1.0,
+                                                    self.objective) for r in cell.robots)
+            problem = SchedulingProblem(len(cell.robots), len(pending), pairs, completion,
+                                        self.n_time_points, idle_power)
+            optimal, message = True, ''
             try:
+                result = schedule(problem, allow_unscheduled=True)
+            except AssumptionError as error:
+                optimal, message = False, str(error)
+                log.warning('%s', message)
+                result = schedule(problem, check=False, allow_unscheduled=True)
+            planned = {t.task for t in result.tasks}
+            unscheduled += [Unschedulable(pending[u.task], u.reason) for u in result.unscheduled
+                            if u.task not in planned and
+                            all(x.arrival is not pending[u.task] for x in unscheduled)]
+            tasks, longer = [], {}
+            chosen = sorted(result.tasks, key=lambda t: t.start_s)
+            for n, t in enumerate(chosen):
+                arrival, from_home = pending[t.task], t.first_motion and at_home[t.robot]
+                start = origin + t.start_s
                 try:
-                    tasks.append(self._realize(arrival, t.robot, from_home, start,
-                                               t.duration_s, t.cost))
-                except TooShort as short:
-                    # Slower, where the robot's next task leaves room.
-                    duration = (1.0 + SLOWER_MARGIN) * short.minimum_s
-                    later = [origin + u.start_s for u in chosen[n + 1:] if u.robot == t.robot]
-                    if start + duration > min(later, default=math.inf):
-                        raise
-                    model = pairs[(t.robot, t.task)]
-                    cost = (model.first_cost if from_home and model.first_cost is not None
-                            else model.cost)(duration)
-                    log.info('%s, object %s: %.4g s instead of %.4g s (%s)',
-                             cell.robots[t.robot].name, arrival.object_id, duration,
-                             t.duration_s, short)
-                    tasks.append(self._realize(arrival, t.robot, from_home, start, duration,
-                                               float(cost)))
-            except (PlanningFailed, EnergyPlannerError) as error:
-                unscheduled.append(Unschedulable(arrival, f'{cell.robots[t.robot].name}: '
-                                                          f'the task at T = {t.duration_s:.3g} '
-                                                          f's could not be planned: {error}'))
+                    try:
+                        tasks.append(self._realize(arrival, t.robot, from_home, start,
+                                                   t.duration_s, t.cost))
+                    except TooShort as short:
+                        duration = (1.0 + SLOWER_MARGIN) * short.minimum_s
+                        later = [origin + u.start_s for u in chosen[n + 1:]
+                                 if u.robot == t.robot]
+                        if start + duration > min(later, default=math.inf):
+                            if attempt + 1 < DURATION_ROUNDS:
+                                longer[(t.robot, t.task)] = duration
+                                continue
+                            raise
+                        # Slower, where the robot's next task leaves room.
+                        model = pairs[(t.robot, t.task)]
+                        cost = (model.first_cost if from_home and model.first_cost is not None
+                                else model.cost)(duration)
+                        log.info('%s, object %s: %.4g s instead of %.4g s (%s)',
+                                 cell.robots[t.robot].name, arrival.object_id, duration,
+                                 t.duration_s, short)
+                        tasks.append(self._realize(arrival, t.robot, from_home, start,
+                                                   duration, float(cost)))
+                except (PlanningFailed, EnergyPlannerError) as error:
+                    unscheduled.append(Unschedulable(
+                        arrival, f'{cell.robots[t.robot].name}: the task at T = '
+                                 f'{t.duration_s:.3g} s could not be planned: {error}'))
+            if not longer:
+                break
+            # Schedule again with those objects' least durations.
+            log.info('scheduling again: %d tasks need longer than their cost models allow',
+                     len(longer))
+            minimum.update(longer)
         return tasks, unscheduled, optimal, message or result.message
 
     def _realize(self, arrival, robot, from_home, start, duration, predicted) -> TaskPlan:
