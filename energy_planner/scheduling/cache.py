@@ -29,6 +29,7 @@ transaction when it is opened.
 """
 from __future__ import annotations
 
+import contextlib
 import json
 import logging
 import os
@@ -259,26 +260,15 @@ class CostModelCache:
         model_json = json.dumps(model.to_dict())
         task_id = metadata.get('task_id')
         task_id = None if task_id is None else str(task_id)
-        with self._lock:
-            connection = self._conn()
-            try:
-                connection.execute('BEGIN IMMEDIATE')
-                try:
-                    (revision,) = connection.execute(
-                        f'SELECT COALESCE(MAX(revision), 0) + 1 FROM {TABLE}').fetchone()
-                    connection.execute(
-                        f'INSERT OR REPLACE INTO {TABLE} (key, model, metadata, task_id, '
-                        f'revision, stored_at_unix_s) VALUES (?, ?, ?, ?, ?, ?)',
-                        (key, model_json, metadata_json, task_id, revision, time.time()))
-                    if task_id is not None:
-                        _name(connection, key, task_id)
-                    connection.execute('COMMIT')
-                except BaseException:
-                    if connection.in_transaction:
-                        connection.execute('ROLLBACK')
-                    raise
-            except sqlite3.Error as error:
-                raise CacheError(f'{self.path}: {key}', f'cannot store: {error}') from error
+        with self._write(key) as connection:
+            (revision,) = connection.execute(
+                f'SELECT COALESCE(MAX(revision), 0) + 1 FROM {TABLE}').fetchone()
+            connection.execute(
+                f'INSERT OR REPLACE INTO {TABLE} (key, model, metadata, task_id, '
+                f'revision, stored_at_unix_s) VALUES (?, ?, ?, ?, ?, ?)',
+                (key, model_json, metadata_json, task_id, revision, time.time()))
+            if task_id is not None:
+                _name(connection, key, task_id)
         logger.debug('stored cost model %s in %s', key, self.path)
 
     def name_task(self, key: str, task_id: str) -> None:
@@ -289,15 +279,23 @@ class CostModelCache:
             InvalidRequestError: No model is stored under ``key``.
             CacheError: The write failed; nothing is changed.
         """
+        with self._write(key) as connection:
+            if connection.execute(f'SELECT 1 FROM {TABLE} WHERE key = ?',
+                                  (key,)).fetchone() is None:
+                raise InvalidRequestError('key', f'no cost model stored under {key!r}')
+            _name(connection, key, str(task_id))
+
+    @contextlib.contextmanager
+    def _write(self, key: str):
+        """One write transaction (``BEGIN IMMEDIATE`` … ``COMMIT``, rolled back on any
+        exception) on the connection it yields; an SQLite error is a CacheError naming
+        ``key``."""
         with self._lock:
             connection = self._conn()
             try:
                 connection.execute('BEGIN IMMEDIATE')
                 try:
-                    if connection.execute(f'SELECT 1 FROM {TABLE} WHERE key = ?',
-                                          (key,)).fetchone() is None:
-                        raise InvalidRequestError('key', f'no cost model stored under {key!r}')
-                    _name(connection, key, str(task_id))
+                    yield connection
                     connection.execute('COMMIT')
                 except BaseException:
                     if connection.in_transaction:
