@@ -54,17 +54,6 @@ GJK_TOLERANCE_M = 1e-10
 # --- distances ------------------------------------------------------------------------------
 
 @dataclass(frozen=True)
-class Distances:
-    """Signed distances of every checked pair at N configurations, shape (N, P), with the
-    witness points (robot base frame) and normals, shape (N, P, 3)."""
-
-    distance: np.ndarray
-    point1: np.ndarray
-    point2: np.ndarray
-    normal: np.ndarray
-
-
-@dataclass(frozen=True)
 class Clearance:
     """The smallest distance of a motion and where it is.
 
@@ -152,19 +141,6 @@ class CollisionGeometry:
             out[k] = [r.min_distance for r in results]
         return out
 
-    def distances(self, q: np.ndarray) -> Distances:
-        """d, p₁, p₂, n of every pair at configurations ``q``, shape (N, dof)."""
-        n, p = len(q), self.n_pairs
-        out = [np.empty((n, p))] + [np.empty((n, p, 3)) for _ in range(3)]
-        for k in range(n):
-            pin.computeDistances(self.model, self.data, self.geometry, self.geometry_data, q[k])
-            for i, r in enumerate(self._results):
-                out[0][k, i] = r.min_distance
-                out[1][k, i] = r.getNearestPoint1()
-                out[2][k, i] = r.getNearestPoint2()
-                out[3][k, i] = r.normal
-        return Distances(*out)
-
     def jacobian(self, q: np.ndarray, sample: np.ndarray, pair: np.ndarray) -> np.ndarray:
         """∂d/∂q of rows (sample[r], pair[r]) at configurations ``q`` (N, dof), shape
         (R, dof): nᵀ (J_p₂ − J_p₁) with the witness points at q[sample[r]]."""
@@ -240,18 +216,26 @@ class CollisionGeometry:
         return max(int(math.ceil(duration * v / (2.0 * margin))) + 1, 2)
 
     def clearance(self, q: np.ndarray, t: np.ndarray | None = None) -> Clearance:
-        """The minimum distance over samples ``q`` (N, dof) and every pair."""
-        d = self.distances(q)
-        return _clearance(d.distance, d.point1, d.point2, self.names, t)
+        """The minimum distance over samples ``q`` (N, dof) and every pair. The witness
+        points are read at the minimum's sample only (reading them at every sample and
+        pair took six times as long as the distances)."""
+        def witness(k, i):
+            pin.computeDistances(self.model, self.data, self.geometry, self.geometry_data, q[k])
+            r = self._results[i]
+            return r.getNearestPoint1(), r.getNearestPoint2()
+        return _clearance(self.distance_values(q), witness, self.names, t)
 
 
-def _clearance(distance, point1, point2, names, t) -> Clearance:
+def _clearance(distance, witness, names, t) -> Clearance:
+    """The Clearance of distances (N, P) of pairs ``names``; witness(k, i) gives the
+    witness points of pair i at sample k."""
     if distance.size == 0:
         return Clearance(math.inf, -1, math.nan, ('', ''), np.zeros(3), np.zeros(3))
     k, i = np.unravel_index(int(np.argmin(distance)), distance.shape)
     per_pair = {f'{a}/{b}': float(v) for (a, b), v in zip(names, distance.min(axis=0))}
+    point1, point2 = witness(k, i)
     return Clearance(float(distance[k, i]), int(k), math.nan if t is None else float(t[k]),
-                     names[i], point1[k, i].copy(), point2[k, i].copy(), per_pair)
+                     names[i], np.array(point1), np.array(point2), per_pair)
 
 
 def _capsule_objects(robot) -> list:
@@ -321,22 +305,27 @@ def min_distance_between(robot_a, samples_a: np.ndarray, robot_b,
     shapes = [[g.geometry for g in p[4].geometryObjects] for p in placed]
     names = [(a.name, b.name) for a in placed[0][4].geometryObjects
              for b in placed[1][4].geometryObjects]
-    n = len(bodies[0][1])
-    distance = np.empty((n, len(names)))
-    point1, point2 = np.empty((n, len(names), 3)), np.empty((n, len(names), 3))
     request = coal.DistanceRequest()
     request.gjk_tolerance = GJK_TOLERANCE_M
-    for k in range(n):
+
+    def results(k):
+        """The DistanceResult of every capsule pair at sample k, in ``names``' order."""
         world = []
         for robot, q, model, data, geometry, geometry_data in placed:
             pin.updateGeometryPlacements(model, data, geometry, geometry_data, q[k])
             world.append([robot.base_pose * m for m in geometry_data.oMg])
-        i = 0
+        out = []
         for sa, ma in zip(shapes[0], world[0]):
             for sb, mb in zip(shapes[1], world[1]):
                 result = coal.DistanceResult()
                 coal.distance(sa, ma, sb, mb, request, result)
-                distance[k, i] = result.min_distance
-                point1[k, i], point2[k, i] = result.getNearestPoint1(), result.getNearestPoint2()
-                i += 1
-    return _clearance(distance, point1, point2, names, None)
+                out.append(result)
+        return out
+
+    def witness(k, i):
+        result = results(k)[i]
+        return result.getNearestPoint1(), result.getNearestPoint2()
+
+    distance = np.array([[r.min_distance for r in results(k)]
+                         for k in range(len(bodies[0][1]))]).reshape(-1, len(names))
+    return _clearance(distance, witness, names, None)
