@@ -28,11 +28,14 @@ def cubic(a, b, c=0.0):
     return cost
 
 
-def random_problem(seed: int) -> SchedulingProblem:
+def random_problem(seed: int, least: bool = False) -> SchedulingProblem:
     """2–3 robots, 2–5 tasks, N_t 12–20 (12–15 for three robots), each robot one type of
     task (Assumption 4.2.2) with its windows shifted by a robot offset (4.2.4); some pairs
-    missing, some robots without a first-motion cost or idle power."""
+    missing, some robots without a first-motion cost or idle power. With ``least``, the
+    least duration of each pair grows toward the start of its window, by a slope of its
+    robot (as a pick point upstream on a belt takes longer to reach): d + k·((tˢ)max − tˢ)."""
     rng = np.random.default_rng(seed)
+    slopes = np.random.default_rng(seed + 1000).uniform(0.0, 1.5, 3) if least else np.zeros(3)
     n = int(rng.integers(2, 4))
     m = int(rng.integers(2, 6))
     nt = int(rng.integers(12, 21 if n == 2 else 16))
@@ -49,10 +52,12 @@ def random_problem(seed: int) -> SchedulingProblem:
         for j in range(m):
             if rng.random() < 0.15:
                 continue
-            pairs[(i, j)] = RobotTask(cost=cost, first_cost=first,
-                                      start_min=base[j] + offset,
-                                      start_max=base[j] + offset + width,
-                                      min_duration=d, max_duration=longest)
+            end = base[j] + offset + width
+            pairs[(i, j)] = RobotTask(
+                cost=cost, first_cost=first, start_min=base[j] + offset, start_max=end,
+                min_duration=d, max_duration=longest,
+                least_duration=(lambda s, d=d, k=slopes[i], end=end: d + k * (end - s))
+                if least else None)
     idle = None if rng.random() < 0.4 else tuple(rng.uniform(0.0, 0.5, n))
     return SchedulingProblem(n_robots=n, n_tasks=m, pairs=pairs, completion_time=10.0,
                              n_time_points=nt, idle_power=idle)
@@ -71,10 +76,17 @@ def _moves(problem, i, j):
     out = []
     for s in range(nt):
         if pair.start_min - eps <= s * dt <= pair.start_max + eps:
+            least = _least_duration(pair, s * dt)
             for f in range(s + 1, nt):
-                if pair.min_duration - eps <= (f - s) * dt <= pair.max_duration + eps:
+                if least - eps <= (f - s) * dt <= pair.max_duration + eps:
                     out.append((s, f))
     return out
+
+
+def _least_duration(pair, start):
+    if pair.least_duration is None:
+        return pair.min_duration
+    return max(pair.min_duration, float(pair.least_duration(start)))
 
 
 def _total(problem, placed, memo):
@@ -164,7 +176,8 @@ def assert_valid(problem: SchedulingProblem, result: Schedule):
     for t in result.tasks:
         pair = problem.pairs[(t.robot, t.task)]
         assert pair.start_min - tol <= t.start_s <= pair.start_max + tol
-        assert pair.min_duration - tol <= t.duration_s <= pair.max_duration + tol
+        assert _least_duration(pair, t.start_s) - tol <= t.duration_s <= \
+            pair.max_duration + tol
         assert t.duration_s > 0 and t.finish_s <= problem.completion_time + tol
         assert t.finish_s - t.start_s == pytest.approx(t.duration_s, abs=1e-12)
         for v in (t.start_s, t.finish_s):
@@ -191,9 +204,10 @@ def assert_valid(problem: SchedulingProblem, result: Schedule):
 
 # --- exactness ---------------------------------------------------------------------------------
 
+@pytest.mark.parametrize('least', [False, True], ids=['fixed_least', 'least_by_start'])
 @pytest.mark.parametrize('seed', SEEDS)
-def test_dp_equals_exhaustive_search_on_the_same_grid(seed):
-    problem = random_problem(seed)
+def test_dp_equals_exhaustive_search_on_the_same_grid(seed, least):
+    problem = random_problem(seed, least)
     assert check_assumptions(problem) == []
     result = schedule(problem)
     reference = exhaustive_any_order(problem)
@@ -209,9 +223,10 @@ def test_dp_equals_exhaustive_search_on_the_same_grid(seed):
     assert_valid(problem, result)
 
 
+@pytest.mark.parametrize('least', [False, True], ids=['fixed_least', 'least_by_start'])
 @pytest.mark.parametrize('seed', SEEDS)
-def test_unscheduled_option_places_most_tasks_then_least_energy(seed):
-    problem = random_problem(seed)
+def test_unscheduled_option_places_most_tasks_then_least_energy(seed, least):
+    problem = random_problem(seed, least)
     result = schedule(problem, allow_unscheduled=True)
     dropped, reference = exhaustive_arranged(problem, allow_skip=True)
     assert len(result.unscheduled) == dropped
@@ -246,9 +261,11 @@ def test_single_robot_and_small_workspace_give_the_same_optimum():
 
 # --- task arranging and assumptions --------------------------------------------------------
 
-def _pair(start, cost=None, width=1.0, d=1.0, longest=4.0, first=None):
+def _pair(start, cost=None, width=1.0, d=1.0, longest=4.0, first=None, slope=None):
     return RobotTask(cost=cost or COST, first_cost=first, start_min=start,
-                     start_max=start + width, min_duration=d, max_duration=longest)
+                     start_max=start + width, min_duration=d, max_duration=longest,
+                     least_duration=None if slope is None else
+                     (lambda s: d + slope * (start + width - s)))
 
 
 COST = cubic(2.0, 1.0)
@@ -269,6 +286,7 @@ def test_tasks_are_arranged_by_earliest_start():
     (dict(longest=5.0), 'max duration'),
     (dict(cost=cubic(2.0, 1.1)), 'cost function differs'),
     (dict(first=cubic(9.0, 1.0)), 'first-motion cost differs'),
+    (dict(slope=0.5), 'least duration over the start window differs'),
 ])
 def test_assumption_4_2_2_fires_for_a_second_type_of_task(change, words):
     pairs = {(0, 0): _pair(1.0), (0, 1): _pair(3.0),

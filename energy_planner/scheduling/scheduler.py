@@ -140,6 +140,10 @@ class RobotTask:
         min_duration: dᵢⱼ [s], the least execution time.
         max_duration: The end of the cost function's valid range [s] (e.g. T₄ of the
             cost model); inf for none.
+        least_duration: dᵢⱼ(tˢ) [s], the least execution time of a start at tˢ where it
+            depends on the start (a pick point that moves with the object), called with
+            a numpy array of starts; it applies where it exceeds ``min_duration``. None:
+            ``min_duration`` at every start.
     """
 
     cost: CostFunction
@@ -148,11 +152,14 @@ class RobotTask:
     min_duration: float
     max_duration: float = math.inf
     first_cost: Optional[CostFunction] = None
+    least_duration: Optional[Callable[[np.ndarray], np.ndarray]] = None
 
     def __post_init__(self):
         if not callable(self.cost) or (self.first_cost is not None and
                                        not callable(self.first_cost)):
             raise SchedulingError('cost', 'cost and first_cost must be callables C(T)')
+        if self.least_duration is not None and not callable(self.least_duration):
+            raise SchedulingError('least_duration', 'must be a callable d(tˢ)')
         for name in ('start_min', 'start_max', 'min_duration'):
             if not math.isfinite(getattr(self, name)):
                 raise SchedulingError(name, 'must be finite')
@@ -349,6 +356,19 @@ def _same_function(f, g, times: np.ndarray, rtol: float) -> bool:
     return bool(np.all(np.abs(a - b) <= rtol * scale))
 
 
+def _same_least_duration(p: RobotTask, q: RobotTask, rtol: float) -> bool:
+    """dₚ((tˢ)min,ₚ + u) = d_q((tˢ)min,q + u) within ``rtol`` for u in [0, Δ]."""
+    if p.least_duration is None and q.least_duration is None:
+        return True
+    u = np.linspace(0.0, min(p.window_width, q.window_width), ASSUMPTION_SAMPLES)
+
+    def least(pair):
+        if pair.least_duration is None:
+            return np.full(u.shape, pair.min_duration)
+        return np.maximum(pair.min_duration, _evaluate(pair.least_duration, pair.start_min + u))
+    return bool(np.all(np.abs(least(p) - least(q)) <= rtol * np.maximum(1.0, least(q))))
+
+
 def _close(a: float, b: float, rtol: float) -> bool:
     if math.isinf(a) or math.isinf(b):
         return a == b
@@ -364,7 +384,9 @@ def check_assumptions(problem: SchedulingProblem, *, rtol: float = ASSUMPTION_RT
     * 4.2.2 (each robot does one type of task): for every robot, all its tasks have the
       same start-window width Δᵢ, the same minimum duration dᵢ and the same valid range
       (max_duration), and the same cost and first-motion cost — the same object, or equal
-      within ``rtol`` at ``ASSUMPTION_SAMPLES`` times in [dᵢ, min(T_max, t^complete)].
+      within ``rtol`` at ``ASSUMPTION_SAMPLES`` times in [dᵢ, min(T_max, t^complete)];
+      a least duration that depends on the start is the same function of the start's
+      place in the window, tˢ − (tˢ)min, at as many places in [0, Δᵢ].
     * 4.2.3 (cost depends only on the execution time): holds by construction — a cost is
       a callable of T alone.
     * 4.2.4 (same order of earliest starts on every robot): for every two robots and two
@@ -393,6 +415,8 @@ def check_assumptions(problem: SchedulingProblem, *, rtol: float = ASSUMPTION_RT
                 what.append(f'min duration {p.min_duration:.6g} s ≠ {ref.min_duration:.6g} s')
             if not _close(p.max_duration, ref.max_duration, rtol):
                 what.append(f'max duration {p.max_duration:.6g} s ≠ {ref.max_duration:.6g} s')
+            if not _same_least_duration(p, ref, rtol):
+                what.append('least duration over the start window differs')
             if not _same_function(p.cost, ref.cost, times, rtol):
                 what.append('cost function differs')
             if not _same_function(p.first_cost or p.cost, ref.first_cost or ref.cost,
@@ -552,6 +576,7 @@ class _Transition:
 
     robot: int
     starts: np.ndarray          # window grid points s, ascending, shape (N_w,)
+    shortest: np.ndarray        # the least grid length L of a move from each start (N_w,)
     f_lo: int                   # reachable finishes f_lo … f_hi
     f_hi: int
     cost: np.ndarray            # C(L·Δ), shape (N_t,), inf where L is not allowed
@@ -559,18 +584,22 @@ class _Transition:
     idle: float                 # Pᵢ·Δ: idle energy saved per grid step of motion
     matrix: np.ndarray = field(default=None)   # (1 + N_w, N_f) effective costs
 
-    def effective(self, table: np.ndarray, lengths: np.ndarray) -> np.ndarray:
-        """table[L] − Pᵢ·L·Δ, +inf where L is out of range or not allowed."""
-        ok = (lengths >= 1) & (lengths < len(table))
+    def effective(self, table: np.ndarray, lengths: np.ndarray,
+                  shortest: np.ndarray) -> np.ndarray:
+        """table[L] − Pᵢ·L·Δ, +inf where L is out of range, not allowed, or shorter than
+        ``shortest`` (the least length of each move's start, broadcast to ``lengths``)."""
+        ok = (lengths >= 1) & (lengths < len(table)) & (lengths >= shortest)
         out = np.full(lengths.shape, np.inf)
         out[ok] = table[lengths[ok]] - self.idle * lengths[ok]
         return out
 
     def start_for(self, pred: int, finish: int) -> int:
         """The start s of the best move from free point ``pred`` (0: home) to ``finish``."""
-        starts = self.starts if pred == 0 else self.starts[self.starts >= pred]
+        after = self.starts >= pred
+        starts, shortest = (self.starts, self.shortest) if pred == 0 else \
+            (self.starts[after], self.shortest[after])
         table = self.first if pred == 0 else self.cost
-        values = self.effective(table, finish - starts)
+        values = self.effective(table, finish - starts, shortest)
         return int(starts[int(np.argmin(values))])
 
 
@@ -580,9 +609,17 @@ def _transition(problem: SchedulingProblem, robot: int, pair: RobotTask, grid: n
     nt = len(grid)
     dt = problem.time_step
     starts = np.nonzero((grid >= pair.start_min - eps) & (grid <= pair.start_max + eps))[0]
+    least = np.full(starts.shape, pair.min_duration)
+    if pair.least_duration is not None and starts.size:
+        at = _evaluate(pair.least_duration, grid[starts])
+        if not np.all(np.isfinite(at)):
+            raise SchedulingError('least_duration', f'robot {robot}: not finite at some start '
+                                                    f'in [{pair.start_min}, {pair.start_max}] s')
+        least = np.maximum(least, at)
+    shortest = np.ceil((least - eps) / dt).astype(int)
     lengths = np.arange(nt)
     durations = lengths * dt
-    allowed = (lengths >= 1) & (durations >= pair.min_duration - eps) & \
+    allowed = (lengths >= 1) & (durations >= least.min(initial=pair.min_duration) - eps) & \
         (durations <= pair.max_duration + eps)
     if starts.size == 0 or not allowed.any():
         return None
@@ -600,12 +637,12 @@ def _transition(problem: SchedulingProblem, robot: int, pair: RobotTask, grid: n
                                           f'{pair.max_duration}] s')
         table[allowed] = values
         tables.append(table)
-    tr = _Transition(robot=robot, starts=starts, f_lo=f_lo, f_hi=f_hi, cost=tables[0],
-                     first=tables[1], idle=problem.idle_power_of(robot) * dt)
+    tr = _Transition(robot=robot, starts=starts, shortest=shortest, f_lo=f_lo, f_hi=f_hi,
+                     cost=tables[0], first=tables[1], idle=problem.idle_power_of(robot) * dt)
     finishes = np.arange(f_lo, f_hi + 1)
     lmat = finishes[None, :] - starts[:, None]
-    home = tr.effective(tr.first, lmat).min(axis=0)
-    matrix = np.vstack([home[None, :], tr.effective(tr.cost, lmat)])
+    home = tr.effective(tr.first, lmat, shortest[:, None]).min(axis=0)
+    matrix = np.vstack([home[None, :], tr.effective(tr.cost, lmat, shortest[:, None])])
     if not np.isfinite(matrix).any():
         return None
     tr.matrix = matrix
