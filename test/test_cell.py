@@ -741,6 +741,37 @@ def test_a_task_given_less_than_its_pick_s_minimum_time_is_slowed_where_there_is
     assert planner.given == []
 
 
+class NominalModels(FastestModels):
+    """C(T) = 10 T from the least time of the task at its nominal pick point: the
+    time-optimal motion of the stand-in planner (Ruckig) to it."""
+
+    def model(self, problem, task_id):
+        self.t_min = time_optimal(problem.robot, np.array([w.position for w in
+                                                            problem.waypoints])).duration
+        return super().model(problem, task_id)
+
+
+def test_the_first_schedule_gives_each_task_its_own_pick_point_s_least_duration(cell, caplog):
+    """Models true at the nominal pick point, costs that favour the least duration: the
+    dynamic program gives every object at least the time-optimal motion to its own pick
+    point (``pick_time``) in its first round, where the nominal T_min is too short for the
+    objects picked upstream of the nominal point."""
+    models = NominalModels()
+    s = CellScheduler(cell, Objective.ENERGY_LOSS, models, StretchedRuckig())
+    for a in _arrivals(cell):
+        s.add(a)
+    with caplog.at_level(logging.INFO, logger='energy_planner.scheduling.cell_schedule'):
+        result = s.replan(now=-10.0)
+    assert 'scheduling again' not in caplog.text and 'instead of' not in caplog.text
+    assert not result.unscheduled and len(result.tasks) == len(_arrivals(cell))
+    nominal = {i: models.model(cell.task_problem(i, Objective.ENERGY_LOSS, from_home=True),
+                               '').t_min_s for i in range(len(cell.robots))}
+    assert any(t.duration_s > nominal[t.robot] + 0.1 for t in result.tasks)
+    for task in result.tasks:
+        robot = cell.robots[task.robot].robot
+        assert task.duration_s >= time_optimal(robot, task.waypoints).duration
+
+
 def test_tasks_the_models_promise_too_fast_are_rescheduled_with_their_least_durations(
         cell, caplog):
     """Models that promise 0.5 s for every task: the dynamic program packs a robot's

@@ -21,10 +21,12 @@ Objects arrive on conveyor 1 (``cell.ObjectArrival``). On every re-plan, at cell
    first from the time-optimal motion to its pick point, each further one from the
    previous one's motion; the pick's place in the motion is learned per robot and kind
    of task, so that the first guess is usually close). Cost models are built for the
-   nominal pick point: a T below the time-optimal motion to the object's own pick point
-   becomes (1 + ``SLOWER_MARGIN``) times that minimum where the robot's next task leaves
-   the time; where it does not, the dynamic program is solved again with that least
-   duration for the pair (at most ``DURATION_ROUNDS`` times).
+   nominal pick point, so the dynamic program's least duration of each pair depends on
+   the start: the model's T_min scaled to the object's pick point at that start
+   (``pick_time``). Where that estimate errs, a T below the time-optimal motion to the
+   object's own pick point becomes (1 + ``SLOWER_MARGIN``) times that minimum where the
+   robot's next task leaves the time; where it does not, the dynamic program is solved
+   again with that least duration for the pair (at most ``DURATION_ROUNDS`` times).
 4. Timelines: each robot holds its home pose until its first task, then runs its tasks
    and holds its place pose between them; idle energy is the holding energy
    (``evaluate.idle_energy``) of every interval without motion over the schedule's
@@ -85,6 +87,7 @@ from energy_planner.errors import EnergyPlannerError
 from energy_planner.scheduling.build import LocalSolver, SolveFailed, build_cost_model
 from energy_planner.scheduling.cell_journal import CellJournal, motion_arrays
 from energy_planner.scheduling.cost_model import CostModel
+from energy_planner.scheduling.pick_time import ESTIMATE_STARTS, PickTimes
 from energy_planner.scheduling.scheduler import (AssumptionError, RobotTask,
                                                  SchedulingProblem, schedule)
 from energy_planner.trajectory import evaluate
@@ -422,6 +425,7 @@ class CellScheduler:
         self.tentative: list[TaskPlan] = []
         self._pick_fraction: dict[tuple, float] = {}      # (robot, from_home) → t_pick / T
         self._realized: dict[tuple, TaskPlan] = {}
+        self._pick_times = PickTimes(cell)
         self.journal = None
         if journal is not None:
             self._restore(journal)
@@ -540,8 +544,10 @@ class CellScheduler:
         for (i, j) in windows:
             if i in failed:
                 reasons.setdefault(j, []).append(failed[i])
+        least = {(i, j): self._least_duration(i, pending[j], window, models[i], origin)
+                 for (i, j), window in windows.items() if i not in failed}
         # Per (robot, object): at least this duration, where the time-optimal motion to the
-        # object's own pick point takes longer than the cost model's T_min (``TooShort``).
+        # object's own pick point took longer than the estimate (``TooShort``).
         minimum = {}
         for attempt in range(DURATION_ROUNDS):
             pairs, why = {}, {j: list(r) for j, r in reasons.items()}
@@ -551,14 +557,18 @@ class CellScheduler:
                 model, first = models[i]
                 shortest, longest = _duration_range(model, first)
                 shortest = max(shortest, minimum.get((i, j), 0.0))
-                if shortest <= longest:
+                fastest = max(shortest, float(np.min(least[(i, j)](
+                    np.linspace(lo, hi, ESTIMATE_STARTS) - origin))))
+                if fastest <= longest:
                     pairs[(i, j)] = RobotTask(cost=model, first_cost=first,
                                               start_min=lo - origin, start_max=hi - origin,
-                                              min_duration=shortest, max_duration=longest)
+                                              min_duration=shortest, max_duration=longest,
+                                              least_duration=least[(i, j)])
                 else:
                     why.setdefault(j, []).append(
                         f'{cell.robots[i].name}: the motion to its pick point takes '
-                        f'{shortest:.4g} s, beyond the cost model\'s {longest:.4g} s')
+                        f'{fastest:.4g} s, beyond the cost model\'s '
+                        f'{longest:.4g} s')
             unscheduled = [Unschedulable(pending[j], '; '.join(r)) for j, r in why.items()
                            if not any(k[1] == j for k in pairs)]
             if not pairs:
@@ -617,6 +627,19 @@ class CellScheduler:
                      len(longer))
             minimum.update(longer)
         return tasks, unscheduled, optimal, message or result.message
+
+    def _least_duration(self, robot, arrival, window, models, origin):
+        """d(tˢ − origin) of the pair (``pick_time``): the kinds of task the robot may do it
+        as, with their models' T_min and the learned pick fractions."""
+        model, first = models
+        kinds = [(False, model.t_min_s)] + ([(True, first.t_min_s)] if first is not None
+                                             else [])
+        estimate = self._pick_times.least_duration(
+            robot, arrival, window,
+            [(from_home, t_min, self._pick_fraction.get((robot, from_home),
+                                                        DEFAULT_PICK_FRACTION))
+             for from_home, t_min in kinds])
+        return lambda start: estimate(np.asarray(start, dtype=float) + origin)
 
     def _realize(self, arrival, robot, from_home, start, duration, predicted) -> TaskPlan:
         """The task optimized at ``duration``, with the pick point on the object.

@@ -143,7 +143,7 @@ class RobotTask:
         least_duration: dᵢⱼ(tˢ) [s], the least execution time of a start at tˢ where it
             depends on the start (a pick point that moves with the object), called with
             a numpy array of starts; it applies where it exceeds ``min_duration``. None:
-            ``min_duration`` at every start.
+            ``min_duration`` at every start. inf: no move from that start.
     """
 
     cost: CostFunction
@@ -366,7 +366,9 @@ def _same_least_duration(p: RobotTask, q: RobotTask, rtol: float) -> bool:
         if pair.least_duration is None:
             return np.full(u.shape, pair.min_duration)
         return np.maximum(pair.min_duration, _evaluate(pair.least_duration, pair.start_min + u))
-    return bool(np.all(np.abs(least(p) - least(q)) <= rtol * np.maximum(1.0, least(q))))
+    a, b = least(p), least(q)
+    with np.errstate(invalid='ignore'):       # inf − inf: equal
+        return bool(np.all((a == b) | (np.abs(a - b) <= rtol * np.maximum(1.0, b))))
 
 
 def _close(a: float, b: float, rtol: float) -> bool:
@@ -612,11 +614,12 @@ def _transition(problem: SchedulingProblem, robot: int, pair: RobotTask, grid: n
     least = np.full(starts.shape, pair.min_duration)
     if pair.least_duration is not None and starts.size:
         at = _evaluate(pair.least_duration, grid[starts])
-        if not np.all(np.isfinite(at)):
-            raise SchedulingError('least_duration', f'robot {robot}: not finite at some start '
-                                                    f'in [{pair.start_min}, {pair.start_max}] s')
-        least = np.maximum(least, at)
-    shortest = np.ceil((least - eps) / dt).astype(int)
+        if np.any(np.isnan(at)):
+            raise SchedulingError('least_duration', f'robot {robot}: NaN at some start in '
+                                                    f'[{pair.start_min}, {pair.start_max}] s')
+        least = np.maximum(least, at)       # inf: no move from that start
+    shortest = np.where(np.isfinite(least), np.ceil((np.minimum(least, nt * dt) - eps) / dt),
+                        nt).astype(int)
     lengths = np.arange(nt)
     durations = lengths * dt
     allowed = (lengths >= 1) & (durations >= least.min(initial=pair.min_duration) - eps) & \
