@@ -593,30 +593,16 @@ class CellScheduler:
             chosen = sorted(result.tasks, key=lambda t: t.start_s)
             for n, t in enumerate(chosen):
                 arrival, from_home = pending[t.task], t.first_motion and at_home[t.robot]
-                start = origin + t.start_s
+                next_start = min((origin + u.start_s for u in chosen[n + 1:]
+                                  if u.robot == t.robot), default=math.inf)
                 try:
-                    try:
-                        tasks.append(self._realize(arrival, t.robot, from_home, start,
-                                                   t.duration_s, t.cost))
-                    except TooShort as short:
-                        duration = (1.0 + SLOWER_MARGIN) * short.minimum_s
-                        later = [origin + u.start_s for u in chosen[n + 1:]
-                                 if u.robot == t.robot]
-                        if start + duration > min(later, default=math.inf):
-                            if attempt + 1 < DURATION_ROUNDS:
-                                longer[(t.robot, t.task)] = duration
-                                continue
-                            raise
-                        # Slower, where the robot's next task leaves room.
-                        model = pairs[(t.robot, t.task)]
-                        cost = (model.first_cost if from_home and model.first_cost is not None
-                                else model.cost)(duration)
-                        log.info('%s, object %s: %.4g s instead of %.4g s (%s)',
-                                 cell.robots[t.robot].name, arrival.object_id, duration,
-                                 t.duration_s, short)
-                        tasks.append(self._realize(arrival, t.robot, from_home, start,
-                                                   duration, float(cost)))
+                    tasks.append(self._realize_scheduled(t, arrival, from_home,
+                                                         origin + t.start_s, next_start,
+                                                         pairs[(t.robot, t.task)]))
                 except (PlanningFailed, EnergyPlannerError) as error:
+                    if isinstance(error, TooShort) and attempt + 1 < DURATION_ROUNDS:
+                        longer[(t.robot, t.task)] = (1.0 + SLOWER_MARGIN) * error.minimum_s
+                        continue
                     unscheduled.append(Unschedulable(
                         arrival, f'{cell.robots[t.robot].name}: the task at T = '
                                  f'{t.duration_s:.3g} s could not be planned: {error}'))
@@ -627,6 +613,29 @@ class CellScheduler:
                      len(longer))
             minimum.update(longer)
         return tasks, unscheduled, optimal, message or result.message
+
+    def _realize_scheduled(self, t, arrival, from_home, start, next_start,
+                           pair: RobotTask) -> TaskPlan:
+        """The dynamic program's task ``t`` realized (``_realize``). One too short for
+        its pick point is realized at (1 + SLOWER_MARGIN) times that minimum where it
+        ends by ``next_start``, the robot's next task.
+
+        Raises:
+            TooShort: it does not end by then.
+            PlanningFailed, EnergyPlannerError: it could not be planned.
+        """
+        try:
+            return self._realize(arrival, t.robot, from_home, start, t.duration_s, t.cost)
+        except TooShort as short:
+            duration = (1.0 + SLOWER_MARGIN) * short.minimum_s
+            if start + duration > next_start:
+                raise
+            cost = (pair.first_cost if from_home and pair.first_cost is not None
+                    else pair.cost)(duration)
+            log.info('%s, object %s: %.4g s instead of %.4g s (%s)',
+                     self.cell.robots[t.robot].name, arrival.object_id, duration,
+                     t.duration_s, short)
+            return self._realize(arrival, t.robot, from_home, start, duration, float(cost))
 
     def _least_duration(self, robot, arrival, window, models, origin):
         """d(tˢ − origin) of the pair (``pick_time``): the kinds of task the robot may do it
