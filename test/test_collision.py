@@ -11,6 +11,7 @@ each other) have no unique normal and are skipped.
 """
 import dataclasses
 import time
+import warnings
 
 import numpy as np
 import pinocchio as pin
@@ -220,6 +221,32 @@ def test_a_point_with_a_nan_is_never_a_solve_s_result(ur10):
     assert best.x is None
     best.offer(optimizer, problem.layout.initial_guess())
     assert best.x is not None and np.all(np.isfinite(best.x))
+
+
+def test_an_iterate_whose_objective_overflows_is_backtracked_from_without_a_warning(ur10):
+    """SLSQP's line search may step far outside the hull rows, where T² q̈ overflows (here
+    its first step is evaluated at such a point): the run goes on from it without a
+    RuntimeWarning (one escaped to the console of every worker) and ends at a finite
+    point within the rows."""
+    problem = clearance_problem(ur10, margin=0.1)
+    optimizer = TrajectoryOptimizer(problem)
+    start = problem.layout.initial_guess()
+    evaluate, wild = optimizer.evaluate, []
+
+    def overflowing(x):
+        if not wild and not np.array_equal(x, start):
+            wild.append(evaluate(x * 1e150).cost)
+            return optimizer._cache
+        return evaluate(x)
+    optimizer.evaluate = overflowing
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter('always')
+        x, reason = optimizer.solve(start, time.monotonic() + 2.0)
+    assert wild and not np.isfinite(wild[0]) and 'solver failure' not in reason, reason
+    assert not [w for w in caught if issubclass(w.category, RuntimeWarning)], \
+        [str(w.message) for w in caught]
+    assert np.all(np.isfinite(x))
+    assert optimizer.violations(x)[0] <= NEAR_FEASIBLE_TOLERANCE
 
 
 def test_a_waypoint_closer_than_the_margin_is_infeasible(ur10):

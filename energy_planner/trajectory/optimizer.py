@@ -123,6 +123,10 @@ class Progress:
         return self.max_violation <= FEASIBILITY_TOLERANCE
 
 
+class _NonFinite(Exception):
+    """An SLSQP iterate with a NaN or an inf: nothing follows from it."""
+
+
 class Canceled(Exception):
     """Raised inside the solver's callbacks to stop it."""
 
@@ -760,10 +764,17 @@ class TrajectoryOptimizer:
             if cancel is not None and cancel():
                 raise Canceled()
             x = to_x(y)
-            ev = self.evaluate(x)
-            counter[0] += 1
-            last['x'] = x
-            best.offer(self, x)
+            if not np.all(np.isfinite(x)):
+                raise _NonFinite()
+            # A step far outside the hull rows may overflow (T² q̈ of a huge T): SLSQP
+            # backtracks from an inf or NaN objective, and such a point is never the
+            # incumbent.
+            with np.errstate(over='ignore', invalid='ignore'):
+                ev = self.evaluate(x)
+                counter[0] += 1
+                best.offer(self, x)
+            if np.isfinite(ev.cost):
+                last['x'] = x
             if feedback is not None:
                 feedback(Progress(counter[0], ev.cost, self.max_violation(x),
                                   time.monotonic() - started, x.copy()))
@@ -772,7 +783,8 @@ class TrajectoryOptimizer:
             return ev.cost / scale
 
         def inequalities(result, y, grad):
-            ev = self.evaluate(to_x(y))
+            with np.errstate(over='ignore', invalid='ignore'):
+                ev = self.evaluate(to_x(y))
             result[:] = np.concatenate([ev.inequality[mask], bound_rows @ y + bound_offsets])
             if grad.size:
                 grad[:] = np.vstack([ev.inequality_jacobian @ transform, bound_rows])
@@ -796,12 +808,16 @@ class TrajectoryOptimizer:
             return None, 'time budget reached'
         opt.set_maxtime(remaining)
         try:
-            y = opt.optimize(np.zeros(layout.size))
-            return to_x(y), _RESULT_NAMES.get(opt.last_optimize_result(), 'stopped')
+            x = to_x(opt.optimize(np.zeros(layout.size)))
+            if not np.all(np.isfinite(x)):
+                raise _NonFinite()
+            return x, _RESULT_NAMES.get(opt.last_optimize_result(), 'stopped')
         except nlopt.RoundoffLimited:
             return last['x'], 'roundoff-limited'
         except Canceled:
             return last['x'], 'canceled'
+        except _NonFinite:
+            return last['x'], 'solver failure (an iterate with a NaN or an inf)'
         except Exception as error:   # NLopt's failure types do not share a base class
             return last['x'], f'solver failure ({type(error).__name__}: {error})'
 
