@@ -76,16 +76,18 @@ def test_a_plan_whose_iteration_outlasts_its_budget_is_stopped_in_time(pool, ur1
 
 
 def test_a_stopped_plan_ends_at_its_best_reported_point_checked(pool, ur10):
-    """Its first evaluation (the initial guess, feasible) comes after about 0.5 s, the
+    """Its first evaluation (the initial guess, feasible) comes after about 1 s, the
     next one after the first iteration, about 10 s later (in process the plan answered
-    after 10.3 s), beyond the hard stop."""
+    after 11.9 s), beyond the hard stop. (With a budget that ends before the first
+    evaluation does, NLopt stops after it and the child answers in time.)"""
+    budget = 3.0
     problem = TrajectoryProblem(ur10, (rest(A), rest(B)), Objective.EFFORT,
                                 Duration.given(4.0),
                                 SolverOptions(interior_control_points=64,
-                                              quadrature_points=200, time_budget_s=1.0))
+                                              quadrature_points=200, time_budget_s=budget))
     started = time.monotonic()
     result = pool.plan(problem)
-    assert time.monotonic() - started <= hard_stop_s(1.0) + SLACK_S
+    assert time.monotonic() - started <= hard_stop_s(budget) + SLACK_S
     assert result.status is Status.SUCCESS, result.message
     assert 'ended' in result.termination and result.trajectory is not None
     assert result.limits.within(1e-3) and result.iterations >= 1
