@@ -41,7 +41,7 @@ import pinocchio as pin
 
 from energy_planner.errors import (ConfigError, EnergyPlannerError, InfeasibleError,
                                    InvalidRequestError)
-from energy_planner.geometry import attach_cell_obstacles
+from energy_planner.geometry import attach_cell_geometry
 from energy_planner.resources import config_dir, load_yaml_mapping, robot_config
 from energy_planner.robot import Payload, Robot, load_robot
 from energy_planner.trajectory import ik
@@ -431,8 +431,9 @@ def _parse_cell(data, path: Path, where) -> Cell:
             raise ConfigError(where(f'robots[{i}].name'), f'duplicate robot {robot.name!r}')
         names.add(robot.name)
         robots.append(robot)
-    # Collision clearance (issue 7): the cell's static obstacles join each robot's model.
-    robots = attach_cell_obstacles(robots, data.get('obstacles'), where)
+    # Collision clearance (issue 7): the cell's static obstacles and the object's capsule
+    # join each robot's model.
+    robots = attach_cell_geometry(robots, data.get('obstacles'), obj.get('collision'), where)
     return dataclasses.replace(cell, robots=tuple(robots))
 
 

@@ -64,23 +64,41 @@ class CollisionModel:
         capsules: The link capsules.
         self_pairs: Index pairs (i, j), i < j, into ``capsules``.
         obstacles: Obstacles every plan of this robot avoids.
+        payload: The carried object's capsule, on the tool frame (None: none); it is
+            checked against every obstacle but those in ``payload_contacts`` and, between
+            robots, against the other robot's capsules.
+        payload_contacts: Names of the obstacles the object touches by design (the belt
+            it is picked from, the one it is placed on).
     """
 
     capsules: tuple[Capsule, ...]
     self_pairs: tuple[tuple[int, int], ...]
     obstacles: tuple[Obstacle, ...] = ()
+    payload: Capsule | None = None
+    payload_contacts: tuple[str, ...] = ()
+
+    @property
+    def bodies(self) -> tuple[Capsule, ...]:
+        """The link capsules, then the payload's where there is one."""
+        return self.capsules + ((self.payload,) if self.payload is not None else ())
 
     def with_obstacles(self, obstacles) -> 'CollisionModel':
-        return CollisionModel(self.capsules, self.self_pairs, tuple(obstacles))
+        return dataclasses.replace(self, obstacles=tuple(obstacles))
+
+    def with_payload(self, payload: Capsule | None, contacts=()) -> 'CollisionModel':
+        return dataclasses.replace(self, payload=payload, payload_contacts=tuple(contacts))
 
     @property
     def digest(self) -> str:
-        """Digest of the geometry (for ``Robot.model_hash``)."""
-        return hashlib.sha256(json.dumps(
-            [[(c.name, c.link, list(c.a), list(c.b), c.radius) for c in self.capsules],
-             list(self.self_pairs),
-             [(o.name, o.kind, list(np.round(o.pose.homogeneous.ravel(), 12)), list(o.size),
-               list(o.ignored_by)) for o in self.obstacles]]).encode()).hexdigest()[:16]
+        """Digest of the geometry (for ``Robot.model_hash``; a model without a payload
+        capsule has the digest it had before there were payload capsules)."""
+        parts = [[(c.name, c.link, list(c.a), list(c.b), c.radius) for c in self.bodies],
+                 list(self.self_pairs),
+                 [(o.name, o.kind, list(np.round(o.pose.homogeneous.ravel(), 12)),
+                   list(o.size), list(o.ignored_by)) for o in self.obstacles]]
+        if self.payload is not None:
+            parts.append(list(self.payload_contacts))
+        return hashlib.sha256(json.dumps(parts).encode()).hexdigest()[:16]
 
 
 # --- configuration --------------------------------------------------------------------------
@@ -183,10 +201,17 @@ def obstacles_from_config(entries, where: str, error=ConfigError) -> tuple[Obsta
     return tuple(out)
 
 
-def attach_cell_obstacles(robots, entries, where):
+def attach_cell_geometry(robots, entries, payload_entry, where):
     """The cell robots (``cell.CellRobot``) with the cell's obstacles, those a robot does
-    not ignore, added to its robot's collision model; robots without one stay as they
-    are. The cell loader's one hook (``cell._parse_cell``)."""
+    not ignore, added to its robot's collision model, and the object's capsule on its
+    tool frame (``payload_entry``: the cell YAML's ``object.collision``, or None)::
+
+        collision: {a: [0, 0, 0.09], b: [0, 0, 0.11], radius: 0.09,
+                    touches: [conveyor_in, conveyor_out]}
+
+    a and b in the tool frame [m]; ``touches`` names the obstacles the object touches by
+    design, which are not checked against it. Robots without a collision model stay as
+    they are. The cell loader's one hook (``cell._parse_cell``)."""
     obstacles = obstacles_from_config(entries, where('obstacles'))
     names = {r.name for r in robots}
     for o in obstacles:
@@ -194,15 +219,43 @@ def attach_cell_obstacles(robots, entries, where):
         if unknown:
             raise ConfigError(where(f'obstacles.{o.name}.ignored_by'),
                               f'no robot {unknown[0]!r} in the cell')
+    payload, contacts = _payload_capsule(payload_entry, {o.name for o in obstacles}, where)
     out = []
     for r in robots:
         model = r.robot.collision
-        if model is not None and obstacles:
+        if model is not None:
             mine = tuple(o for o in obstacles if r.name not in o.ignored_by)
-            r = dataclasses.replace(r, robot=r.robot.with_collision(
-                model.with_obstacles(model.obstacles + mine)))
+            model = model.with_obstacles(model.obstacles + mine)
+            if payload is not None:
+                model = model.with_payload(dataclasses.replace(payload,
+                                                               link=r.robot.tool_frame),
+                                           contacts)
+            r = dataclasses.replace(r, robot=r.robot.with_collision(model))
         out.append(r)
     return out
+
+
+def _payload_capsule(entry, obstacle_names, where):
+    """(Capsule without its link, touched obstacle names) of ``object.collision``."""
+    if entry is None:
+        return None, ()
+    key = 'object.collision'
+    if not isinstance(entry, dict) or not {'a', 'b', 'radius'} <= set(entry):
+        raise ConfigError(where(key), 'must be a mapping with a, b and radius')
+    unknown = sorted(set(entry) - {'a', 'b', 'radius', 'touches'})
+    if unknown:
+        raise ConfigError(where(f'{key}.{unknown[0]}'), 'unknown key')
+    radius = _number(entry['radius'], where(f'{key}.radius'), ConfigError)
+    if radius <= 0.0:
+        raise ConfigError(where(f'{key}.radius'), 'must be > 0')
+    touches = entry.get('touches', []) or []
+    if not isinstance(touches, list) or not all(isinstance(t, str) for t in touches):
+        raise ConfigError(where(f'{key}.touches'), 'must be a list of obstacle names')
+    missing = sorted(set(touches) - obstacle_names)
+    if missing:
+        raise ConfigError(where(f'{key}.touches'), f'no obstacle {missing[0]!r} in the cell')
+    return Capsule('payload', '', _point(entry['a'], where(f'{key}.a'), ConfigError),
+                   _point(entry['b'], where(f'{key}.b'), ConfigError), radius), tuple(touches)
 
 
 def _adjacent(model: pin.Model, i: int, j: int) -> bool:

@@ -12,14 +12,17 @@ each other) have no unique normal and are skipped.
 import dataclasses
 import time
 import warnings
+from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
 import pytest
+import yaml
 
 from energy_planner.cell import load_cell
 from energy_planner.errors import ConfigError, InvalidRequestError
-from energy_planner.geometry import collision_model_from_config, obstacles_from_config
+from energy_planner.geometry import (Capsule, collision_model_from_config,
+                                     obstacles_from_config)
 from energy_planner.trajectory.collision import CollisionGeometry, min_distance_between
 from energy_planner.trajectory import optimizer as optimizer_module
 from energy_planner.trajectory.objective import Objective
@@ -30,6 +33,7 @@ from energy_planner.trajectory.optimizer import (CLEARANCE_TOLERANCE_M, COLLISIO
 from energy_planner.trajectory.problem import (Duration, SolverOptions, TrajectoryProblem,
                                                Waypoint)
 
+SMALL_CELL = Path(__file__).parent / 'data' / 'small_cell.yaml'
 A = np.array([0.0, -1.8, 1.6, -1.4, -1.57, 0.0])
 B = np.array([1.4, -1.1, 0.9, -1.3, -1.57, 0.8])
 STEP = 1e-6
@@ -77,9 +81,19 @@ def test_capsule_distances_match_the_closed_form(ur10):
             assert distances[k, p] == pytest.approx(closed, abs=1e-9)
 
 
-def test_distance_jacobian_matches_central_differences(ur10):
-    geometry = CollisionGeometry(moved(ur10), OBSTACLES)
-    radii = [c.radius for c in ur10.collision.capsules] + [np.inf, np.inf]
+def carrying(robot, length=0.3, radius=0.06, contacts=()):
+    """The robot with a capsule-shaped object of ``length`` below its tool."""
+    return robot.with_collision(robot.collision.with_payload(
+        Capsule('payload', robot.tool_frame, np.array([0.0, 0.0, radius]),
+                np.array([0.0, 0.0, length - radius]), radius), contacts))
+
+
+@pytest.mark.parametrize('loaded', [False, True], ids=['arm', 'carrying'])
+def test_distance_jacobian_matches_central_differences(ur10, loaded):
+    robot = carrying(ur10) if loaded else ur10
+    geometry = CollisionGeometry(moved(robot), OBSTACLES)
+    assert any(a == 'payload' for a, _ in geometry.names) == loaded
+    radii = [c.radius for c in robot.collision.bodies] + [np.inf, np.inf]
     rng = np.random.default_rng(1)
     q = rng.uniform(-3.0, 3.0, (30, 6))
     pairs = np.arange(geometry.n_pairs)
@@ -153,6 +167,26 @@ def test_a_plan_keeps_the_margin_and_is_cheap_without_it(ur10):
     assert result.clearance.distance >= 0.1 - CLEARANCE_TOLERANCE_M
     assert unconstrained.distance < 0.1          # the margin made a difference
     assert result.cost >= free.cost * (1 - 1e-3)
+
+
+def test_a_carried_object_keeps_the_margin_from_every_obstacle_it_does_not_touch(ur10):
+    """A 0.6 m object below the tool and a crate where the arm's own plan sweeps it (at
+    least 0.15 m from every link, the object 0.16 m into it at mid-motion): the plan that
+    carries it keeps it clear. An obstacle it touches by design has no pair with it."""
+    crate = obstacles_from_config([{'name': 'crate', 'box': [0.2, 0.2, 0.2],
+                                    'position': [0.215, -0.172, 0.439]}], 'obstacles')
+    problem = dataclasses.replace(clearance_problem(ur10, margin=0.05),
+                                  robot=carrying(ur10, length=0.6), obstacles=crate)
+    arm_only = plan(dataclasses.replace(problem, robot=ur10))
+    assert arm_only.success, arm_only.message
+    swept = check_clearance(problem, arm_only.trajectory)
+    assert swept.distance < 0.0 and swept.pair == ('payload', 'crate'), swept
+    result = plan(problem)
+    assert result.success, result.message
+    assert result.clearance.per_pair['payload/crate'] >= 0.05 - CLEARANCE_TOLERANCE_M
+    touching = CollisionGeometry(carrying(ur10, contacts=('table',)), OBSTACLES)
+    assert ('payload', 'table') not in touching.names and ('payload', 'post') in touching.names
+    assert ('wrist_3', 'table') in touching.names
 
 
 def test_a_warm_start_that_passes_the_independent_check_is_a_result(ur10, monkeypatch):
@@ -272,6 +306,30 @@ def test_two_robots_distance_in_the_world_frame(ur10):
         min_distance_between(r1, q1, r2, q2[:2])
     with pytest.raises(InvalidRequestError, match='robot_b'):
         min_distance_between(r1, q1, r2.with_collision(None), q2)
+
+
+def test_the_cell_gives_each_robot_the_object_s_capsule_on_its_tool(tmp_path):
+    data = yaml.safe_load(SMALL_CELL.read_text())
+    data['obstacles'] = [{'name': 'belt', 'box': [6.0, 0.4, 0.1], 'position': [1.3, 0.0, 0.05]},
+                         {'name': 'fence', 'box': [0.1, 3.0, 1.0], 'position': [-1.5, 0.7, 0.5]}]
+    data['object']['collision'] = {'a': [0, 0, 0.09], 'b': [0, 0, 0.11], 'radius': 0.09,
+                                   'touches': ['belt']}
+    path = tmp_path / 'cell.yaml'
+    path.write_text(yaml.safe_dump(data))
+    for r in load_cell(path).robots:
+        model = r.robot.collision
+        assert model.payload.link == r.robot.tool_frame and model.payload_contacts == ('belt',)
+        names = CollisionGeometry(r.robot).names
+        assert ('payload', 'fence') in names and ('payload', 'belt') not in names
+    for collision, key in (({'a': [0, 0, 0], 'b': [0, 0, 0.1]}, 'object.collision'),
+                           ({'a': [0, 0, 0], 'b': [0, 0, 0.1], 'radius': -1.0},
+                            'object.collision.radius'),
+                           ({'a': [0, 0, 0], 'b': [0, 0, 0.1], 'radius': 0.1,
+                             'touches': ['conveyor']}, 'object.collision.touches')):
+        data['object']['collision'] = collision
+        path.write_text(yaml.safe_dump(data))
+        with pytest.raises(ConfigError, match=key):
+            load_cell(path)
 
 
 def test_the_cell_gives_each_robot_the_obstacles_it_does_not_ignore():

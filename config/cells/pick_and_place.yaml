@@ -17,6 +17,11 @@ object:                             # every object; ObjectArrival.mass overrides
   mass: 8.0                         # [kg] (the UR10 carries 10 kg)
   center_of_mass: [0.0, 0.0, 0.10]  # in the tool frame [m]
   inertia_diag: [0.06, 0.06, 0.04]  # about the center of mass [kg m^2]
+  # Its capsule in the tool frame (z points down at the grasp): the 0.20 m tall object
+  # hangs below the gripper. It keeps the collision margin from every obstacle but the
+  # belts it is picked from and placed on, and from the other robot.
+  collision: {a: [0.0, 0.0, 0.09], b: [0.0, 0.0, 0.11], radius: 0.09,
+              touches: [conveyor_in, conveyor_out]}
 max_object_mass_kg: 10.0            # the heaviest ObjectArrival.mass: the UR10's rated payload
 
 approach_height: 0.15               # the waypoints above the pick and place points [m]

@@ -2,14 +2,17 @@
 obstacles, with witness points, and the distances' Jacobians (issue 7).
 
 Geometry (``energy_planner.geometry``): capsules on the links, a segment [a, b] in a link
-frame swept by a sphere of radius r; boxes and cylinders fixed in the world. Distances come from coal through Pinocchio's GeometryModel
+frame swept by a sphere of radius r; boxes and cylinders fixed in the world. Distances
+come from coal through Pinocchio's GeometryModel
 (``pinocchio.computeDistances``): for each checked pair the signed distance d and the
 witness points p₁ on body 1 and p₂ on body 2 with the unit normal n = (p₂ − p₁)/d.
 Measured against the closed-form segment–segment distance (bench/collision.py), coal is
 faster at our sizes, because Pinocchio does forward kinematics and every pair in C++.
 
 Checked pairs: the model's self pairs (non-adjacent links); every capsule on a moving link
-against every obstacle of the robot's model and of the request.
+against every obstacle of the robot's model and of the request, and the carried object's
+capsule (``CollisionModel.payload``, on the tool frame) against every obstacle but those
+it touches by design.
 
 Gradient. Distance between convex bodies is differentiable where the witness vector is
 unique; moving the witness points along the surfaces changes d only to second order, so
@@ -95,15 +98,18 @@ class CollisionGeometry:
         objects = _capsule_objects(robot)
         n_capsules = len(objects)
         to_base = robot.base_pose.inverse()
-        for o in tuple(collision.obstacles) + tuple(obstacles):
+        placed = tuple(collision.obstacles) + tuple(obstacles)
+        for o in placed:
             shape = coal.Box(*o.size) if o.kind == BOX else coal.Cylinder(*o.size)
             objects.append(pin.GeometryObject(o.name, 0, to_base * o.pose, shape))
         for g in objects:
             self.geometry.addGeometryObject(g)
         self.joints = [g.parentJoint for g in objects]
+        payload = len(collision.capsules) if collision.payload is not None else None
         self.pairs = list(collision.self_pairs)
-        self.pairs += [(i, n_capsules + k) for k in range(len(self.joints) - n_capsules)
-                       for i in range(n_capsules) if self.joints[i] != 0]
+        self.pairs += [(i, n_capsules + k) for k, o in enumerate(placed)
+                       for i in range(n_capsules) if self.joints[i] != 0 and
+                       not (i == payload and o.name in collision.payload_contacts)]
         for i, j in self.pairs:
             self.geometry.addCollisionPair(pin.CollisionPair(i, j))
         self.names = [(self.geometry.geometryObjects[i].name,
@@ -121,7 +127,7 @@ class CollisionGeometry:
             for k in model.supports[j][1:]:
                 self._support[j, model.idx_vs[k]] = True
         # pair_speed = lever @ q̇_max: v_p of the module docstring, linear in the speeds.
-        self._lever = self._levers(collision.capsules)
+        self._lever = self._levers(collision.bodies)
         self.pair_speed = self._lever @ robot.limits.velocity
         self.max_point_speed = float(self.pair_speed.max(initial=0.0))
         # Pair p needs a sample every v_max / v_p of the grid the fastest pair needs.
@@ -241,7 +247,7 @@ def _clearance(distance, witness, names, t) -> Clearance:
 def _capsule_objects(robot) -> list:
     """The robot's capsules as GeometryObjects on their links' joints."""
     model, objects = robot.model, []
-    for c in robot.collision.capsules:
+    for c in robot.collision.bodies:
         frame = model.frames[model.getFrameId(c.link)]
         objects.append(pin.GeometryObject(c.name, frame.parentJoint,
                                           frame.placement * _capsule_placement(c),
