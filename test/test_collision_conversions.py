@@ -61,6 +61,20 @@ def test_a_cell_task_is_checked_by_the_service_against_the_cell(ur10, robot):
     assert expected.min() < 0.0            # some of them reach into an obstacle
 
 
+def test_the_object_s_capsule_reaches_the_service_with_what_it_touches(ur10):
+    """A cell task's message carries the object's capsule and the belts it touches: the
+    service checks the same pairs as the cell."""
+    cell = load_cell('pick_and_place')
+    mine = cell.task_problem(0, Objective.ENERGY_LOSS, from_home=False)
+    msg = conversions.problem_to_msg(mine)
+    assert msg.payload.radius == mine.robot.collision.payload.radius
+    assert list(msg.payload.touches) == ['conveyor_in', 'conveyor_out']
+    theirs = conversions.plan_request_from_msg(msg, {'ur10': ur10}, DEFAULTS).problem
+    names = CollisionGeometry(theirs.robot, theirs.obstacles).names
+    assert names == CollisionGeometry(mine.robot, mine.obstacles).names
+    assert ('payload', 'robot2_base') in names and ('payload', 'conveyor_in') not in names
+
+
 def test_default_collisions_keep_the_node_default(ur10):
     msg = conversions.problem_to_msg(problem(ur10))
     msg.options.collisions = PlanOptions.COLLISIONS_DEFAULT
@@ -81,6 +95,9 @@ def test_default_collisions_keep_the_node_default(ur10):
     (lambda m: setattr(m.options, 'collisions', 9), 'problem.options.collisions'),
     (lambda m: setattr(m.options, 'collision_margin_m', math.nan),
      'problem.options.collision_margin_m'),
+    (lambda m: setattr(m.payload, 'radius', -0.1), 'problem.payload.radius'),
+    (lambda m: setattr(m.payload.b, 'z', math.inf), 'problem.payload.b'),
+    (lambda m: setattr(m.payload, 'touches', ['belt']), 'problem.payload.touches[0]'),
 ])
 def test_bad_obstacles_and_options_name_the_field(ur10, change, field):
     msg = conversions.problem_to_msg(problem(ur10))

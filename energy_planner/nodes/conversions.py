@@ -24,7 +24,7 @@ from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from energy_planner.errors import (EnergyPlannerError, InfeasibleError, InvalidRequestError,
                                    UnknownRobotError)
-from energy_planner.geometry import BOX, CYLINDER, Obstacle
+from energy_planner.geometry import BOX, CYLINDER, Capsule, CollisionModel, Obstacle
 from energy_planner.robot import Payload, Robot
 from energy_planner.scheduling.cost_model import CostModel, CostSample, ModelForm
 from energy_planner.trajectory import evaluate, ik
@@ -118,14 +118,15 @@ def plan_request_from_msg(msg: ProblemMsg, robots: Mapping[str, Robot],
                                                 f'{sorted(robots)}')
         if msg.objective not in OBJECTIVES:
             raise InvalidRequestError('objective', f'unknown objective {msg.objective}')
-        robot = robot.with_payload(payload_from_msg(msg.payload))
+        obstacles = obstacles_from_msg(msg.obstacles)
+        robot = with_payload_shape(robot.with_payload(payload_from_msg(msg.payload)),
+                                   msg.payload, obstacles)
         waypoints = [waypoint_from_msg(wp, robot, f'waypoints[{i}]')
                      for i, wp in enumerate(msg.waypoints)]
         waypoints = resolve_task_space(robot, waypoints)
         options, sample_period = _options_from_msg(msg.options, defaults)
         problem = TrajectoryProblem(robot, tuple(waypoints), OBJECTIVES[msg.objective],
-                                    duration_from_msg(msg), options,
-                                    obstacles_from_msg(msg.obstacles))
+                                    duration_from_msg(msg), options, obstacles)
         if problem.duration.value is not None:
             check_output_samples(problem.duration.value, sample_period, '')
         initial = _warm_start_from_msg(msg.options, problem)
@@ -174,8 +175,43 @@ def payload_from_msg(msg: PayloadMsg) -> Payload | None:
     return None if payload.is_empty else payload
 
 
-def payload_to_msg(payload: Payload | None) -> PayloadMsg:
+def with_payload_shape(robot: Robot, msg: PayloadMsg, obstacles) -> Robot:
+    """``robot`` with the payload capsule of ``msg`` in its collision model (none for a
+    zero radius, or a robot without a collision model).
+
+    Raises:
+        InvalidRequestError: naming ``payload.radius``, ``.a``, ``.b`` or ``.touches[i]``.
+    """
+    if not math.isfinite(msg.radius) or msg.radius < 0.0:
+        raise InvalidRequestError('payload.radius', f'must be finite and >= 0, got '
+                                                    f'{msg.radius!r}')
+    ends = []
+    for name in ('a', 'b'):
+        point = getattr(msg, name)
+        ends.append(np.array([point.x, point.y, point.z]))
+        if not np.all(np.isfinite(ends[-1])):
+            raise InvalidRequestError(f'payload.{name}', 'must be finite')
+    names = {o.name for o in obstacles}
+    for i, name in enumerate(msg.touches):
+        if name not in names:
+            raise InvalidRequestError(f'payload.touches[{i}]',
+                                      f'no obstacle {name!r} in the problem\'s obstacles')
+    if msg.radius == 0.0 or robot.collision is None:
+        return robot
+    return robot.with_collision(robot.collision.with_payload(
+        Capsule('payload', robot.tool_frame, *ends, float(msg.radius)), tuple(msg.touches)))
+
+
+def payload_to_msg(payload: Payload | None, shape: CollisionModel | None = None) -> PayloadMsg:
+    """The payload message of ``payload``, with the payload capsule of ``shape`` (a
+    collision model) where it has one."""
     msg = PayloadMsg()
+    if shape is not None and shape.payload is not None:
+        capsule = shape.payload
+        msg.radius = float(capsule.radius)
+        msg.a.x, msg.a.y, msg.a.z = map(float, capsule.a)
+        msg.b.x, msg.b.y, msg.b.z = map(float, capsule.b)
+        msg.touches = list(shape.payload_contacts)
     if payload is not None:
         msg.mass = float(payload.mass)
         msg.center_of_mass.x, msg.center_of_mass.y, msg.center_of_mass.z = \
@@ -337,7 +373,7 @@ def problem_to_msg(problem: TrajectoryProblem, robot_id: str | None = None) -> P
         msg.duration_mode = ProblemMsg.DURATION_BOUNDED
         msg.duration_min_s = float(duration.minimum or 0.0)
         msg.duration_max_s = float(duration.maximum or 0.0)
-    msg.payload = payload_to_msg(problem.robot.payload)
+    msg.payload = payload_to_msg(problem.robot.payload, problem.robot.collision)
     for wp in problem.waypoints:
         w = WaypointMsg(space=WaypointMsg.JOINT_SPACE)
         w.position_free = wp.position is None
