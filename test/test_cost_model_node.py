@@ -1,4 +1,6 @@
 """cost_model over real DDS, in-process, with a trajectory_service worker."""
+import time
+
 import numpy as np
 import pytest
 from energy_planner_msgs.action import BuildCostModel
@@ -168,3 +170,35 @@ def test_concurrent_builds_do_not_starve_the_executor(session):
     answers = [future.result().result for future in results if future.done()]
     assert len(answers) == 4, 'a build did not finish'
     assert all(answer.success for answer in answers), [a.message for a in answers]
+
+
+def test_a_build_waits_for_a_worker_that_is_discovered_late(tmp_path):
+    """The only worker starts 4 s after the goal (the long fault run: a cost_model just
+    restarted on a loaded machine had not discovered its worker within 2 s): the build
+    waits for it, beyond the first brief wait, and succeeds."""
+    def cost_model(context):
+        return CostModelNode(context=context, namespace='/late_cm', parameter_overrides=[
+            Parameter('cache_path', value=str(tmp_path / 'models.sqlite')),
+            Parameter('workers', value=['/late_worker/plan_trajectory'])])
+    with ros_session(cost_model) as (executor, client_node, (node,)):
+        client = ActionClient(client_node, BuildCostModel, '/late_cm/build_cost_model')
+        assert client.wait_for_server(timeout_sec=10)
+        sent = client.send_goal_async(BuildCostModel.Goal(task_id='late', problem=task()))
+        executor.spin_until_future_complete(sent, timeout_sec=10)
+        result = sent.result().get_result_async()
+        started = time.monotonic()
+        while time.monotonic() < started + 4.0:
+            executor.spin_once(timeout_sec=0.05)
+        assert not result.done(), result.result().result.message
+        worker = TrajectoryServiceNode(context=node.context, namespace='/late_worker',
+                                       parameter_overrides=[Parameter('check_collisions',
+                                                                      value=False)])
+        executor.add_node(worker)
+        try:
+            executor.spin_until_future_complete(result, timeout_sec=120)
+            assert result.done() and result.result().result.success, \
+                result.result().result.message
+        finally:
+            executor.remove_node(worker)
+            worker.destroy_node()
+        client.destroy()

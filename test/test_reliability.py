@@ -1343,9 +1343,21 @@ class Process:
         self.pid = self.process.pid
 
     def cpu_s(self) -> float:
-        """User + system CPU time so far (from /proc)."""
-        fields = Path(f'/proc/{self.pid}/stat').read_text().rsplit(')', 1)[1].split()
-        return (int(fields[11]) + int(fields[12])) / os.sysconf('SC_CLK_TCK')
+        """User + system CPU time so far of the process and its live descendants (a
+        trajectory_service plans in solver child processes), from /proc."""
+        stats = {}
+        for entry in Path('/proc').iterdir():
+            if entry.name.isdigit():
+                try:
+                    fields = (entry / 'stat').read_text().rsplit(')', 1)[1].split()
+                except OSError:             # ended meanwhile
+                    continue
+                stats[int(entry.name)] = (int(fields[1]), int(fields[11]) + int(fields[12]))
+        tree = {self.pid}
+        for _ in range(8):                  # parent links, a few generations deep
+            tree |= {pid for pid, (parent, _) in stats.items() if parent in tree}
+        ticks = sum(stats[pid][1] for pid in tree if pid in stats)
+        return ticks / os.sysconf('SC_CLK_TCK')
 
     def kill(self) -> None:
         if self.process.poll() is None:

@@ -51,6 +51,12 @@ class Canceled(Exception):
 # A worker that failed to answer is tried after the others for this long: a killed
 # process stays discovered for a while, and each try would wait ``solve_timeout_s``.
 FAILED_WORKER_LAST_S = 60.0
+# How long a solve waits for a worker's action server to be discovered [s]: each worker
+# first this briefly, so that a dead one is passed over at once; where none was found,
+# each again this long (a cost_model just started on a loaded machine discovered no
+# worker within 2 s in the long fault run).
+FIRST_DISCOVERY_WAIT_S = 2.0
+DISCOVERY_WAIT_S = 20.0
 
 
 class WorkerPool:
@@ -87,31 +93,35 @@ class WorkerPool:
         """The PlanTrajectory result of ``problem_msg`` from the first worker that
         answers; raises SolveFailed naming ``what`` if the plan fails or no worker
         answers."""
-        failures = []
         # A shutdown ends the waits as a cancel does, so that the process can exit.
         stop = lambda: cancel() or not self._context.ok()   # noqa: E731
-        for i in self._order():
-            with self._lock:
-                self._busy[i] += 1
-            try:
-                result = self._solve_on(i, problem_msg, stop)
-            except _WorkerUnavailable as error:
-                failures.append(f'{self.names[i]}: {error}')
+        for discovery_s in (FIRST_DISCOVERY_WAIT_S, DISCOVERY_WAIT_S):
+            failures, undiscovered = [], True
+            for i in self._order():
                 with self._lock:
-                    self._failed_at[i] = time.monotonic()
-                continue
-            finally:
-                with self._lock:
-                    self._busy[i] -= 1
-            if not result.success:
-                raise SolveFailed(f'{what}: {result.message}')
-            return result
+                    self._busy[i] += 1
+                try:
+                    result = self._solve_on(i, problem_msg, stop, discovery_s)
+                except _WorkerUnavailable as error:
+                    failures.append(f'{self.names[i]}: {error}')
+                    undiscovered &= isinstance(error, _WorkerUndiscovered)
+                    with self._lock:
+                        self._failed_at[i] = time.monotonic()
+                    continue
+                finally:
+                    with self._lock:
+                        self._busy[i] -= 1
+                if not result.success:
+                    raise SolveFailed(f'{what}: {result.message}')
+                return result
+            if not undiscovered or stop():
+                break
         raise SolveFailed(f'{what}: no worker answered ({"; ".join(failures)})')
 
-    def _solve_on(self, i, problem_msg, cancel):
+    def _solve_on(self, i, problem_msg, cancel, discovery_s):
         client = self.clients[i]
-        if not client.wait_for_server(timeout_sec=2.0):
-            raise _WorkerUnavailable('action server not available')
+        if not client.wait_for_server(timeout_sec=discovery_s):
+            raise _WorkerUndiscovered(f'action server not available within {discovery_s:g} s')
         goal_future = client.send_goal_async(PlanTrajectoryAction.Goal(problem=problem_msg))
         handle = _wait(goal_future, self.timeout_s, cancel)
         if handle is None or not handle.accepted:
@@ -130,6 +140,10 @@ class WorkerPool:
 
 class _WorkerUnavailable(Exception):
     pass
+
+
+class _WorkerUndiscovered(_WorkerUnavailable):
+    """Its action server was not discovered."""
 
 
 def _wait(future, timeout_s, cancel):
