@@ -524,7 +524,7 @@ class CellScheduler:
         if not pending:
             return [], [], True, 'nothing to schedule'
         free_from, at_home = self._robot_states()
-        pairs, reasons, windows = {}, {}, {}
+        reasons, windows = {}, {}
         for j, arrival in enumerate(pending):
             for i in range(len(cell.robots)):
                 window, reason = self._start_window(i, arrival, free_from[i], lead)
@@ -544,38 +544,22 @@ class CellScheduler:
         for (i, j) in windows:
             if i in failed:
                 reasons.setdefault(j, []).append(failed[i])
+        usable = {(i, j): w for (i, j), w in windows.items() if i not in failed}
         least = {(i, j): self._least_duration(i, pending[j], window, models[i], origin)
-                 for (i, j), window in windows.items() if i not in failed}
+                 for (i, j), window in usable.items()}
+        idle_power = tuple(evaluate.idle_energy(r.robot, r.place_configuration, 1.0,
+                                                self.objective) for r in cell.robots)
         # Per (robot, object): at least this duration, where the time-optimal motion to the
         # object's own pick point took longer than the estimate (``TooShort``).
         minimum = {}
         for attempt in range(DURATION_ROUNDS):
-            pairs, why = {}, {j: list(r) for j, r in reasons.items()}
-            for (i, j), (lo, hi) in windows.items():
-                if i in failed:
-                    continue
-                model, first = models[i]
-                shortest, longest = _duration_range(model, first)
-                shortest = max(shortest, minimum.get((i, j), 0.0))
-                fastest = max(shortest, float(np.min(least[(i, j)](
-                    np.linspace(lo, hi, ESTIMATE_STARTS) - origin))))
-                if fastest <= longest:
-                    pairs[(i, j)] = RobotTask(cost=model, first_cost=first,
-                                              start_min=lo - origin, start_max=hi - origin,
-                                              min_duration=shortest, max_duration=longest,
-                                              least_duration=least[(i, j)])
-                else:
-                    why.setdefault(j, []).append(
-                        f'{cell.robots[i].name}: the motion to its pick point takes '
-                        f'{fastest:.4g} s, beyond the cost model\'s '
-                        f'{longest:.4g} s')
+            why = {j: list(r) for j, r in reasons.items()}
+            pairs = self._robot_tasks(usable, models, least, minimum, origin, why)
             unscheduled = [Unschedulable(pending[j], '; '.join(r)) for j, r in why.items()
                            if not any(k[1] == j for k in pairs)]
             if not pairs:
                 return [], unscheduled, True, 'no object can be taken by any robot'
             completion = max(p.start_max + p.max_duration for p in pairs.values())
-            idle_power = tuple(evaluate.idle_energy(r.robot, r.place_configuration, 1.0,
-                                                    self.objective) for r in cell.robots)
             problem = SchedulingProblem(len(cell.robots), len(pending), pairs, completion,
                                         self.n_time_points, idle_power)
             optimal, message = True, ''
@@ -613,6 +597,29 @@ class CellScheduler:
                      len(longer))
             minimum.update(longer)
         return tasks, unscheduled, optimal, message or result.message
+
+    def _robot_tasks(self, windows, models, least, minimum, origin, why) -> dict:
+        """The dynamic program's pairs (i, j) → RobotTask of the start ``windows``, times
+        from ``origin``: durations in the range of robot i's models, at least
+        ``minimum[(i, j)]`` and the pick point's ``least[(i, j)]``. A pair whose least
+        duration exceeds that range everywhere gets its reason in ``why[j]``."""
+        pairs = {}
+        for (i, j), (lo, hi) in windows.items():
+            model, first = models[i]
+            shortest, longest = _duration_range(model, first)
+            shortest = max(shortest, minimum.get((i, j), 0.0))
+            fastest = max(shortest, float(np.min(least[(i, j)](
+                np.linspace(lo, hi, ESTIMATE_STARTS) - origin))))
+            if fastest <= longest:
+                pairs[(i, j)] = RobotTask(cost=model, first_cost=first,
+                                          start_min=lo - origin, start_max=hi - origin,
+                                          min_duration=shortest, max_duration=longest,
+                                          least_duration=least[(i, j)])
+            else:
+                why.setdefault(j, []).append(
+                    f'{self.cell.robots[i].name}: the motion to its pick point takes '
+                    f'{fastest:.4g} s, beyond the cost model\'s {longest:.4g} s')
+        return pairs
 
     def _realize_scheduled(self, t, arrival, from_home, start, next_start,
                            pair: RobotTask) -> TaskPlan:
