@@ -130,12 +130,7 @@ def collision_model_from_config(section, model: pin.Model, source: str) -> Colli
         link = str(entry['link'])
         if not model.existFrame(link):
             raise ConfigError(f'{key}.link', f'frame {link!r} is not in the URDF')
-        radius = _number(entry['radius'], f'{key}.radius', ConfigError)
-        if radius <= 0.0:
-            raise ConfigError(f'{key}.radius', 'must be > 0')
-        capsules.append(Capsule(str(entry['name']), link,
-                                _point(entry['a'], f'{key}.a', ConfigError),
-                                _point(entry['b'], f'{key}.b', ConfigError), radius))
+        capsules.append(_capsule(str(entry['name']), link, entry, key))
     names = [c.name for c in capsules]
     if len(set(names)) != len(names):
         raise ConfigError(where + '.capsules', 'capsule names must be unique')
@@ -245,17 +240,23 @@ def _payload_capsule(entry, obstacle_names, where):
     unknown = sorted(set(entry) - {'a', 'b', 'radius', 'touches'})
     if unknown:
         raise ConfigError(where(f'{key}.{unknown[0]}'), 'unknown key')
-    radius = _number(entry['radius'], where(f'{key}.radius'), ConfigError)
-    if radius <= 0.0:
-        raise ConfigError(where(f'{key}.radius'), 'must be > 0')
+    capsule = _capsule('payload', '', entry, where(key))
     touches = entry.get('touches', []) or []
     if not isinstance(touches, list) or not all(isinstance(t, str) for t in touches):
         raise ConfigError(where(f'{key}.touches'), 'must be a list of obstacle names')
     missing = sorted(set(touches) - obstacle_names)
     if missing:
         raise ConfigError(where(f'{key}.touches'), f'no obstacle {missing[0]!r} in the cell')
-    return Capsule('payload', '', _point(entry['a'], where(f'{key}.a'), ConfigError),
-                   _point(entry['b'], where(f'{key}.b'), ConfigError), radius), tuple(touches)
+    return capsule, tuple(touches)
+
+
+def _capsule(name: str, link: str, entry: dict, key: str) -> Capsule:
+    """The capsule of a mapping with a, b and radius > 0, errors naming ``key``."""
+    radius = _number(entry['radius'], f'{key}.radius', ConfigError)
+    if radius <= 0.0:
+        raise ConfigError(f'{key}.radius', 'must be > 0')
+    return Capsule(name, link, _point(entry['a'], f'{key}.a', ConfigError),
+                   _point(entry['b'], f'{key}.b', ConfigError), radius)
 
 
 def _adjacent(model: pin.Model, i: int, j: int) -> bool:
