@@ -1,4 +1,4 @@
-"""Benchmark of the collision clearance (issue 7) on the reference problems P1–P7.
+"""Benchmark of the collision clearance on the reference problems P1–P7.
 
 Every problem with default ``SolverOptions`` twice: collisions off (the problem file's
 robot has no collision model) and on (the shipped UR10 capsule model, margin
@@ -269,7 +269,7 @@ def markdown(data) -> str:
     ev = data['evaluation']
     dist = data['distances']
     lines = [
-        '## Collision clearance (issue 7)', '',
+        '## Collision clearance', '',
         common.machine_line(data['machine']), '',
         f'The reference problems with the shipped UR10 capsule model (self pairs; the problems '
         f'have no obstacles), margin {margin:g} m, default options otherwise; "off" is the '

@@ -431,7 +431,7 @@ def _parse_cell(data, path: Path, where) -> Cell:
             raise ConfigError(where(f'robots[{i}].name'), f'duplicate robot {robot.name!r}')
         names.add(robot.name)
         robots.append(robot)
-    # Collision clearance (issue 7): the cell's static obstacles and the object's capsule
+    # Collision clearance: the cell's static obstacles and the object's capsule
     # join each robot's model.
     robots = attach_cell_geometry(robots, data.get('obstacles'), obj.get('collision'), where)
     return dataclasses.replace(cell, robots=tuple(robots))

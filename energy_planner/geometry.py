@@ -1,6 +1,6 @@
 """Collision geometry of robots and cells: capsules on a robot's links, the pairs of them
 that are checked, and static obstacles (boxes, cylinders) in the world frame — the data of
-a robot YAML's ``collision`` section and of a cell YAML's ``obstacles`` (issue 7).
+a robot YAML's ``collision`` section and of a cell YAML's ``obstacles``.
 
 Checked pairs: every two capsules on non-adjacent links (neither link's joint is the
 other's or its parent's), except the pairs a model excludes because the link geometry

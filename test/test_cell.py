@@ -379,7 +379,7 @@ def test_the_robots_clearance_is_checked_along_the_timelines(cell):
     assert 0.0 < clearance.distance < 2.0 and not plan.conflicts
 
 
-# --- two robots sharing space (issue 7) -------------------------------------------------------
+# --- two robots sharing space -----------------------------------------------------------------
 
 def _crowd(data):
     """Robot 2 1 m from robot 1 (1.6 m in small_cell), picking in a 0.2 m stretch of the

@@ -1,4 +1,4 @@
-"""Collision clearance (issue 7): distances against the closed-form segment distance,
+"""Collision clearance: distances against the closed-form segment distance,
 distance Jacobians and the optimizer's clearance rows against central differences, plans
 that keep the margin, the two-robot check, and errors naming the field.
 

@@ -1257,7 +1257,8 @@ CONFIG_CASES = {
 }
 
 
-# The three cases run in make test (for trajectory_service), the rest in the long run.
+# A broken URDF, a missing motor parameter and mismatched joint names run in make test (for
+# trajectory_service), the rest in the long run.
 LONG_CONFIG_CASES = {'joint count of a limit', 'missing URDF file'}
 
 

@@ -1,4 +1,4 @@
-"""Reliability of the scheduler under bad ObjectArrivals (issue 8, docs/RELIABILITY.md
+"""Reliability of the scheduler under bad ObjectArrivals (docs/RELIABILITY.md
 section 5): property-based tests (hypothesis) in the style of test_reliability.py.
 
 1. Core level, without DDS: generated ObjectArrival messages, each well formed or with

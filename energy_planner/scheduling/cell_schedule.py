@@ -31,7 +31,7 @@ Objects arrive on conveyor 1 (``cell.ObjectArrival``). On every re-plan, at cell
    and holds its place pose between them; idle energy is the holding energy
    (``evaluate.idle_energy``) of every interval without motion over the schedule's
    horizon.
-5. The robots share space (issue 7): during every tentative task's motion, its robot's
+5. The robots share space: during every tentative task's motion, its robot's
    timeline is checked against every other robot's (``collision.min_distance_between``
    at the instants k·Δt of the cell clock, Δt the cell's sample period, both timelines
    interpolated linearly). A distance d below the collision margin m plus

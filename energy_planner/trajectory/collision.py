@@ -1,5 +1,5 @@
 """Collision clearance: distances of a robot's capsules to each other and to static
-obstacles, with witness points, and the distances' Jacobians (issue 7).
+obstacles, with witness points, and the distances' Jacobians.
 
 Geometry (``energy_planner.geometry``): capsules on the links, a segment [a, b] in a link
 frame swept by a sphere of radius r; boxes and cylinders fixed in the world. Distances

@@ -1,4 +1,4 @@
-# A static obstacle in the world (cell) frame (collision clearance, issue 7): a box, or a
+# A static obstacle in the world (cell) frame (collision clearance): a box, or a
 # cylinder whose axis is its local z, placed by its center's pose.
 string name
 

@@ -8,7 +8,7 @@ float64 ixz
 float64 iyy
 float64 iyz
 float64 izz
-# Its shape, for collision clearance (issue 7): a capsule in the tool frame, the points
+# Its shape, for collision clearance: a capsule in the tool frame, the points
 # within radius of the segment [a, b]; radius == 0 means none. It keeps the collision
 # margin from every obstacle of the problem but those named in touches (which it touches
 # by design: the belt it is picked from, the one it is placed on).

@@ -16,7 +16,7 @@ uint32 warm_start_interior_control_points
 float64[] warm_start_spline_coordinates
 float64[] warm_start_sector_durations_s
 
-# Collision clearance (issue 7): every checked pair of the robot's collision model and the
+# Collision clearance: every checked pair of the robot's collision model and the
 # problem's obstacles at least collision_margin_m apart. DEFAULT: the node's parameter
 # check_collisions (on; without effect for a robot without a collision model).
 uint8 COLLISIONS_DEFAULT=0
