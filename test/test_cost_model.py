@@ -117,8 +117,13 @@ def test_a_free_time_optimum_at_the_minimum_time_gets_its_slope_computed(ur10):
 
 def test_build_errors_name_the_cause(ur10):
     problem = TrajectoryProblem(ur10, (Waypoint(A), Waypoint(B)), options=SMALL)
-    with pytest.raises(InfeasibleError, match='t_max_s'):
+    with pytest.raises(InfeasibleError, match='t_max_s.*least-energy'):
         build_cost_model(problem, CurveSolver(), t_max_s=1.2)
+    # Below the minimum time it is refused after the time-optimal solve, the only one.
+    solver = CurveSolver()
+    with pytest.raises(InfeasibleError, match='t_max_s.*minimum execution time'):
+        build_cost_model(problem, solver, t_max_s=0.5)
+    assert solver.calls == [('minimum_time', None)]
 
     class Failing(CurveSolver):
         def free_time(self, problem, warm=None):
@@ -160,9 +165,12 @@ def test_task_keys_ignore_duration_and_noise_but_not_the_task(ur10):
 @pytest.mark.parametrize('objective, duration', [(Objective.EFFORT, 2.0),
                                                  (Objective.ENERGY_LOSS, 1.8)])
 def test_envelope_slope_matches_warm_started_differences(ur10, objective, duration):
+    # Converged solves (under a 10 s budget a loaded machine may stop one early).
+    options = dataclasses.replace(SMALL, time_budget_s=120.0)
+
     def solve(t, initial=None):
         problem = TrajectoryProblem(ur10, (Waypoint(A), Waypoint(B)), objective,
-                                    Duration.given(t), SMALL)
+                                    Duration.given(t), options)
         start = None if initial is None else [problem.layout.warm_start(
             initial.trajectory.reduced, initial.trajectory.durations)]
         return problem, plan(problem, initial=start)

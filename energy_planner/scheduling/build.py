@@ -102,7 +102,12 @@ def build_cost_model(problem: TrajectoryProblem, solver: TaskSolver, *,
             progress(BuildProgress(stage, solve.duration_s, solve.cost))
 
     fastest = solver.minimum_time(problem)
-    t1 = solver.at_duration(problem, (1.0 + T1_MARGIN) * fastest.duration_s, fastest)
+    t1_s = (1.0 + T1_MARGIN) * fastest.duration_s
+    if t_max_s is not None and t_max_s <= t1_s:
+        # Known before the other solves: they would only confirm it.
+        raise InfeasibleError('t_max_s', f'{t_max_s:.4g} s does not exceed T1 = {t1_s:.4g} s, '
+                                         f'just above the minimum execution time')
+    t1 = solver.at_duration(problem, t1_s, fastest)
     report(1, t1)
     t2 = _least_energy(problem, solver, t1, solver.free_time(problem, t1))
     report(2, t2)
