@@ -65,7 +65,7 @@ from energy_planner.resources import robot_config
 from energy_planner.robot import load_robot
 from energy_planner.scheduling.cache import TABLE, CostModelCache
 from energy_planner.trajectory.solver_process import CANCEL_GRACE_S, hard_stop_s
-from rostools import ros_session
+from rostools import ros_session, spin_until_done
 
 LONG = os.environ.get('ENERGY_PLANNER_LONG_TESTS') == '1'
 LONG_ONLY = pytest.mark.skipif(not LONG, reason='long run only (ENERGY_PLANNER_LONG_TESTS=1)')
@@ -711,7 +711,7 @@ GOOD.options.skip_baseline = True
 
 
 def wait(executor, future, timeout_s, what):
-    executor.spin_until_future_complete(future, timeout_sec=timeout_s)
+    spin_until_done(executor, future, timeout_s)
     assert future.done(), f'{what}: no answer within {timeout_s:g} s (a hang)'
     return future.result()
 
@@ -901,9 +901,11 @@ def g_value_weight(draw, goal):
 
 
 def g_t_max_short(draw, goal):
-    # Shorter than the least-energy time of any of these tasks (about 1 s and more).
+    # Shorter than the minimum time of any of these tasks (about 1 s and more): refused
+    # after the time-optimal solve, or that solve's own failure (a 1 s budget).
     goal.t_max_s = draw(st.floats(1e-6, 0.3))
-    return Expect('t_max_s below the optimum', {INFEASIBLE}, ['t_max_s'])
+    return Expect('t_max_s below the minimum time', {INFEASIBLE} | SOLVER_FAILURES,
+                  ['t_max_s', 'build failed: minimum time (T1)'])
 
 
 GOAL_DEFECTS = {'t_max_s': g_t_max, 'value_weight': g_value_weight,
@@ -1455,7 +1457,7 @@ def _kill_during_builds(tmp_path, repetitions, seed=20240601):
                                                        rebuild=True)
                             for _ in range(2):      # once more if the first answer was
                                 sent = client.send_goal_async(goal)   # lost to discovery
-                                executor.spin_until_future_complete(sent, timeout_sec=10)
+                                spin_until_done(executor, sent, 10)
                                 if sent.done():
                                     break
                             assert sent.done() and sent.result().accepted
