@@ -13,7 +13,7 @@ from energy_planner.nodes import conversions
 from energy_planner.nodes import qos
 from energy_planner.nodes.cost_model import CostModelNode
 from energy_planner.nodes.trajectory_service import TrajectoryServiceNode
-from rostools import call, ros_session
+from rostools import call, ros_session, spin_until_done
 
 A = [0.0, -1.8, 1.6, -1.4, -1.57, 0.0]
 B = [1.4, -1.1, 0.9, -1.3, -1.57, 0.8]
@@ -57,9 +57,9 @@ def build(session, goal, timeout_s=120):
     assert client.wait_for_server(timeout_sec=10)
     feedback = []
     sent = client.send_goal_async(goal, feedback_callback=lambda m: feedback.append(m.feedback))
-    executor.spin_until_future_complete(sent, timeout_sec=10)
+    spin_until_done(executor, sent, 10)
     result = sent.result().get_result_async()
-    executor.spin_until_future_complete(result, timeout_sec=timeout_s)
+    spin_until_done(executor, result, timeout_s)
     assert result.done(), 'no build result in time'
     return result.result().result, feedback
 
@@ -163,10 +163,10 @@ def test_concurrent_builds_do_not_starve_the_executor(session):
         goal.problem.waypoints[1].positions[0] = B[0] - 0.1 * i     # four different tasks
     sent = [client.send_goal_async(goal) for goal in goals]
     for future in sent:
-        executor.spin_until_future_complete(future, timeout_sec=10)
+        spin_until_done(executor, future, 10)
     results = [future.result().get_result_async() for future in sent]
     for future in results:
-        executor.spin_until_future_complete(future, timeout_sec=180)
+        spin_until_done(executor, future, 180)
     answers = [future.result().result for future in results if future.done()]
     assert len(answers) == 4, 'a build did not finish'
     assert all(answer.success for answer in answers), [a.message for a in answers]
@@ -184,7 +184,7 @@ def test_a_build_waits_for_a_worker_that_is_discovered_late(tmp_path):
         client = ActionClient(client_node, BuildCostModel, '/late_cm/build_cost_model')
         assert client.wait_for_server(timeout_sec=10)
         sent = client.send_goal_async(BuildCostModel.Goal(task_id='late', problem=task()))
-        executor.spin_until_future_complete(sent, timeout_sec=10)
+        spin_until_done(executor, sent, 10)
         result = sent.result().get_result_async()
         started = time.monotonic()
         while time.monotonic() < started + 4.0:
@@ -195,7 +195,7 @@ def test_a_build_waits_for_a_worker_that_is_discovered_late(tmp_path):
                                                                       value=False)])
         executor.add_node(worker)
         try:
-            executor.spin_until_future_complete(result, timeout_sec=120)
+            spin_until_done(executor, result, 120)
             assert result.done() and result.result().result.success, \
                 result.result().result.message
         finally:

@@ -12,7 +12,7 @@ from rclpy.action import ActionClient
 from rclpy.parameter import Parameter
 
 from energy_planner.nodes.trajectory_service import TrajectoryServiceNode
-from rostools import call, ros_session
+from rostools import call, ros_session, spin_until_done
 
 A = [0.0, -1.8, 1.6, -1.4, -1.57, 0.0]
 B = [1.4, -1.1, 0.9, -1.3, -1.57, 0.8]
@@ -112,11 +112,11 @@ def test_the_action_reports_progress_and_result(session):
     goal = action.send_goal_async(PlanTrajectoryAction.Goal(
         problem=problem(duration_mode=TrajectoryProblem.DURATION_FREE)),
         feedback_callback=lambda msg: feedback.append(msg.feedback))
-    executor.spin_until_future_complete(goal, timeout_sec=10)
+    spin_until_done(executor, goal, 10)
     handle = goal.result()
     assert handle.accepted
     result = handle.get_result_async()
-    executor.spin_until_future_complete(result, timeout_sec=60)
+    spin_until_done(executor, result, 60)
     answer = result.result().result
     assert answer.success, answer.message
     assert answer.plan.duration_s > 0
@@ -132,7 +132,7 @@ def test_cancel_stops_the_solve_and_the_node_stays_healthy(session):
     feedback = []
     goal = action.send_goal_async(PlanTrajectoryAction.Goal(problem=slow),
                                   feedback_callback=lambda msg: feedback.append(msg))
-    executor.spin_until_future_complete(goal, timeout_sec=10)
+    spin_until_done(executor, goal, 10)
     handle = goal.result()
     deadline = time.monotonic() + 10
     while not feedback and time.monotonic() < deadline:
@@ -140,9 +140,9 @@ def test_cancel_stops_the_solve_and_the_node_stays_healthy(session):
     assert feedback, 'no feedback before cancel'
     canceled_at = time.monotonic()
     cancel = handle.cancel_goal_async()
-    executor.spin_until_future_complete(cancel, timeout_sec=10)
+    spin_until_done(executor, cancel, 10)
     result = handle.get_result_async()
-    executor.spin_until_future_complete(result, timeout_sec=30)
+    spin_until_done(executor, result, 30)
     assert time.monotonic() - canceled_at < 5.0
     answer = result.result().result
     assert answer.error_code.value == ErrorCode.CANCELED
