@@ -160,7 +160,8 @@ def _parser() -> argparse.ArgumentParser:
     cost = commands.add_parser(
         'cost-model', parents=[verbose], help='build the cost model C*(T) of a problem',
         description='Build the optimal energy of a problem as a function of its execution '
-                    'time (four optimizations and a fit, thesis 4.3.3) and print it.')
+                    'time (four optimizations, up to three between them and a fit, thesis '
+                    '4.3.3) and print it.')
     cost.add_argument('file', type=Path, metavar='FILE.yaml', help='problem file')
     cost.add_argument('--id', required=True, dest='problem_id', metavar='ID',
                       help='problem id within the file (its duration is ignored)')
@@ -421,7 +422,8 @@ def _ratio(ours: float, theirs: float) -> str:
 # --- cost model -------------------------------------------------------------------------
 
 def _run_cost_model(args) -> int:
-    from energy_planner.scheduling.build import LocalSolver, SolveFailed, build_cost_model
+    from energy_planner.scheduling.build import (INTERMEDIATE_STAGE, LocalSolver, SolveFailed,
+                                                 build_cost_model)
     from energy_planner.scheduling.cache import CostModelCache
     from energy_planner.scheduling.cost_model import DEFAULT_VALUE_WEIGHT
     from energy_planner.scheduling.task import cache_key
@@ -439,7 +441,8 @@ def _run_cost_model(args) -> int:
         print(f'{spec.problem_id}: from cache {args.cache} ({key})')
     else:
         def progress(p):
-            print(f'  T{p.stage} = {p.execution_time_s:.4f} s: C* = {p.cost:.6g}', flush=True)
+            name = 'between' if p.stage == INTERMEDIATE_STAGE else f'T{p.stage} ='
+            print(f'  {name} {p.execution_time_s:.4f} s: C* = {p.cost:.6g}', flush=True)
         try:
             model = build_cost_model(problem, LocalSolver(), t_max_s=args.t_max,
                                      value_weight=args.weight if args.weight is not None
@@ -452,9 +455,11 @@ def _run_cost_model(args) -> int:
                                    'objective': problem.objective.value})
     unit = COST_UNITS.get(problem.objective.value, '')
     terms = ' + '.join(f'{g:.6g}·T^{p}' for g, p in zip(model.coefficients, model.form.powers))
-    print(f'{spec.problem_id}: C*(T) = {terms}  [{unit}]')
-    print(f'  range [T1, T4] = [{model.t_min_s:.4f}, {model.t_max_s:.4f}] s, least energy at '
-          f'T2 = {model.t_opt_s:.4f} s; fit error at the samples {model.max_relative_error:.2%}')
+    print(f'{spec.problem_id}: C*(T) = {terms} + r(T)  [{unit}]')
+    print(f'  r: the residuals at the {len(model.samples)} samples, interpolated; range [T1, T4] = '
+          f'[{model.t_min_s:.4f}, {model.t_max_s:.4f}] s, least energy at '
+          f'{model.t_opt_s:.4f} s; error of the form alone at the samples '
+          f'{model.max_relative_error:.2%}')
     sweep = []
     if args.sweep:
         previous = None

@@ -86,7 +86,7 @@ def plot_trajectory(robot: Robot, samples: SampledTrajectory, tau: np.ndarray,
 def plot_cost_model(model, path: str | Path, *, sweep=(), unit: str = '',
                     title: str = '') -> Path:
     """Save C*(T) of a cost model (thesis Fig. 4.4): the fitted curve over [T₁, T₄] and
-    a little beyond, its four samples with their slopes, T₁ and T₄ dashed, and optionally
+    a little beyond, its samples with their slopes, T₁ and T₄ dashed, and optionally
     directly optimized points ``sweep`` = [(T, C*), …] for comparison.
 
     Returns:
@@ -97,14 +97,14 @@ def plot_cost_model(model, path: str | Path, *, sweep=(), unit: str = '',
     ax = figure.subplots()
     span = model.t_max_s - model.t_min_s
     t = np.linspace(model.t_min_s, model.t_max_s + 0.15 * span, 300)
-    ax.plot(t, model(t), color='C3', label='fitted C*(T)')
+    ax.plot(t, model(t), color='C3', label='model C(T)')
     for sample in model.samples:
         half = 0.04 * span
         ax.plot([sample.time_s - half, sample.time_s + half],
                 [sample.cost - half * sample.slope, sample.cost + half * sample.slope],
                 color='k', linewidth=1.0)
     ax.plot([s.time_s for s in model.samples], [s.cost for s in model.samples], 'ko',
-            label='optimized samples T1…T4 (with slopes)')
+            label='optimized samples (with slopes)')
     if len(sweep):
         sweep = np.asarray(sweep, dtype=float)
         ax.plot(sweep[:, 0], sweep[:, 1], 'o', color='C0', markersize=4,

@@ -539,7 +539,8 @@ class Robot3Costly(Models):
         model = super().model(problem, task_id)
         if '/robot3/' not in task_id:
             return model
-        return dataclasses.replace(model, coefficients=5 * model.coefficients)
+        return dataclasses.replace(model, coefficients=5 * model.coefficients, samples=tuple(
+            CostSample(x.time_s, 5 * x.cost, 5 * x.slope) for x in model.samples))
 
 
 def test_a_collision_no_retime_clears_moves_the_object_to_a_robot_whose_window_allows(tmp_path):

@@ -57,6 +57,8 @@ def test_model_serializes_losslessly():
     back = CostModel.from_dict(json.loads(json.dumps(model.to_dict())))
     np.testing.assert_array_equal(back.coefficients, model.coefficients)
     assert back.samples == model.samples and back.form is model.form
+    grid = np.linspace(0.5, 3.5, 31)
+    np.testing.assert_array_equal(back(grid), model(grid))
     assert (back.t_min_s, back.t_opt_s, back.t_max_s) == (1.0, 2.0, 3.0)
 
 
@@ -88,22 +90,125 @@ class CurveSolver:
         return Solve(t, self.cost(t), self.slope(t), (t,), f'at {t:.3f}')
 
 
-def test_build_samples_the_four_times_with_continuation(ur10):
+def test_build_samples_the_four_times_with_continuation_and_between(ur10):
     problem = TrajectoryProblem(ur10, (Waypoint(A), Waypoint(B)), options=SMALL)
     solver = CurveSolver()
     stages = []
     model = build_cost_model(problem, solver, progress=stages.append)
-    t2 = 12.0 ** 0.25
+    t1, t2 = 1.0 + build.T1_MARGIN, 12.0 ** 0.25
+    four = [t1, t2, 2.0 * t2, 3.0 * t2]
     times = [s.time_s for s in model.samples]
-    np.testing.assert_allclose(times, [1.0 + build.T1_MARGIN, t2, 2.0 * t2, 3.0 * t2])
-    assert [p.stage for p in stages] == [1, 2, 3, 4]
+    np.testing.assert_allclose(times, four + [(a + b) / 2 for a, b in zip(four, four[1:])])
+    assert [p.stage for p in stages] == [1, 2, 3, 4] + [build.INTERMEDIATE_STAGE] * 3
+    np.testing.assert_allclose([p.fraction for p in stages], np.arange(1, 8) / 7)
     assert model.samples[1].slope == 0.0                    # interior free-time optimum
-    # T1 continues from the time-optimal solve, T3 from T2, T4 from T3.
+    # T1 continues from the time-optimal solve, T3 from T2, T4 from T3; each sample
+    # between from the earlier of its neighbours.
     warm = [c[2] for c in solver.calls if c[0] == 'at_duration']
-    assert warm == ['fastest', 'free', f'at {2 * t2:.3f}']
+    assert warm == ['fastest', 'free', f'at {2 * t2:.3f}', f'at {t1:.3f}', 'free',
+                    f'at {2 * t2:.3f}']
     grid = np.linspace(times[0], times[-1], 40)
     np.testing.assert_allclose(model(grid), solver.cost(grid), rtol=0.03)
     assert model.form is ModelForm.EFFORT
+
+
+def test_model_meets_every_sample_and_follows_a_curve_its_form_cannot(ur10):
+    """C*(T) with a bump between T2 and T3 (θ* changing with T): the form alone misses
+    it; the interpolated residuals pass through every sample, overshoot neither
+    neighbour, and the sample between brings the model to the bump."""
+    class Bumped(CurveSolver):
+        def cost(self, t):
+            return super().cost(t) + 1.5 * np.exp(-((t - 2.8) / 0.5) ** 2)
+
+        def slope(self, t):
+            return super().slope(t) - 3.0 * (t - 2.8) / 0.5 ** 2 * \
+                np.exp(-((t - 2.8) / 0.5) ** 2)
+
+    problem = TrajectoryProblem(ur10, (Waypoint(A), Waypoint(B)), options=SMALL)
+    solver = Bumped()
+    model = build_cost_model(problem, solver)
+    times = np.array([s.time_s for s in model.samples])
+    np.testing.assert_allclose(model(times), [s.cost for s in model.samples], rtol=1e-12)
+    assert model.max_relative_error > 0.03                  # the form alone is off
+    grid = np.linspace(times.min(), times.max(), 200)
+    form_alone = model.form.basis(grid) @ model.coefficients
+    truth = solver.cost(grid)
+    assert np.max(np.abs(model(grid) - truth) / truth) < \
+        0.5 * np.max(np.abs(form_alone - truth) / truth)
+    # The residual moves monotonically between neighbouring samples where they do.
+    order = np.argsort(times)
+    residual = np.array([s.cost for s in model.samples])[order] - \
+        model.form.basis(times[order]) @ model.coefficients
+    for (a, b), (ra, rb) in zip(zip(times[order], times[order][1:]),
+                                zip(residual, residual[1:])):
+        inner = np.linspace(a, b, 30)
+        r = model(inner) - model.form.basis(inner) @ model.coefficients
+        assert r.min() >= min(ra, rb) - 1e-9 and r.max() <= max(ra, rb) + 1e-9
+    # The slope is the derivative of the model, across sample times too.
+    h = 1e-6
+    probe = np.linspace(times.min() + 0.01, times.max() - 0.01, 37)
+    np.testing.assert_allclose(model.slope(probe), (model(probe + h) - model(probe - h)) / (2 * h),
+                               rtol=1e-5, atol=1e-6)
+
+
+def test_a_sample_dearer_than_both_neighbours_is_solved_again_from_the_later(ur10):
+    t3 = 2.0 * 12.0 ** 0.25
+
+    class StuckAtT3(CurveSolver):
+        """Continued from an earlier time, T3 ends in a local minimum 50% dearer."""
+
+        def at_duration(self, problem, t, warm):
+            solve = super().at_duration(problem, t, warm)
+            if abs(t - t3) < 1e-9 and warm.duration_s < t:
+                return dataclasses.replace(solve, cost=1.5 * solve.cost)
+            return solve
+
+    problem = TrajectoryProblem(ur10, (Waypoint(A), Waypoint(B)), options=SMALL)
+    solver = StuckAtT3()
+    model = build_cost_model(problem, solver)
+    assert model.samples[2].time_s == pytest.approx(t3)
+    assert model.samples[2].cost == pytest.approx(solver.cost(t3))
+    later = f'at {(t3 + 1.5 * t3) / 2:.3f}'                 # the sample between T3 and T4
+    assert solver.calls[-1] == ('at_duration', t3, later)
+    # No other sample was solved again: the true curve has no bump.
+    assert len([c for c in solver.calls if c[0] == 'at_duration']) == 3 + 3 + 1
+
+
+def test_a_repair_that_leaves_a_neighbour_a_spike_repairs_that_too(ur10):
+    t2 = 12.0 ** 0.25
+    t3, between = 2.0 * t2, 1.5 * t2
+    stuck = {t3: 1.5, between: 1.3}         # dearer when continued from an earlier time
+
+    class Stuck(CurveSolver):
+        def at_duration(self, problem, t, warm):
+            solve = super().at_duration(problem, t, warm)
+            factor = next((f for at, f in stuck.items() if abs(t - at) < 1e-9), 1.0)
+            if warm.duration_s < t:
+                return dataclasses.replace(solve, cost=factor * solve.cost)
+            return solve
+
+    problem = TrajectoryProblem(ur10, (Waypoint(A), Waypoint(B)), options=SMALL)
+    solver = Stuck()
+    model = build_cost_model(problem, solver)
+    # Between T2 and T3 the sample is no spike until T3 is repaired; then it is, and is
+    # repaired from the new T3.
+    costs = {round(s.time_s, 9): s.cost for s in model.samples}
+    for t in (t3, between):
+        assert costs[round(t, 9)] == pytest.approx(solver.cost(t))
+    assert [c[1] for c in solver.calls[-2:]] == pytest.approx([t3, between])
+
+
+def test_an_intermediate_solve_that_fails_is_left_out(ur10):
+    class FailingBetween(CurveSolver):
+        def at_duration(self, problem, t, warm):
+            if len([c for c in self.calls if c[0] == 'at_duration']) == 4:
+                self.calls.append(('at_duration', t, warm.warm_start))
+                raise SolveFailed(f'duration {t:.4g} s: timeout: no')
+            return super().at_duration(problem, t, warm)
+
+    problem = TrajectoryProblem(ur10, (Waypoint(A), Waypoint(B)), options=SMALL)
+    model = build_cost_model(problem, FailingBetween())
+    assert len(model.samples) == 6                          # the four and two between
 
 
 def test_a_free_time_optimum_at_the_minimum_time_gets_its_slope_computed(ur10):
@@ -192,8 +297,11 @@ def test_local_build_on_a_real_task(ur10):
     model = build_cost_model(problem, LocalSolver())
     assert model.form is ModelForm.ENERGY_LOSS and len(model.coefficients) == 5
     costs = [s.cost for s in model.samples]
-    assert costs[1] == min(costs)
+    assert costs[1] == min(costs[:4])           # T2 of the four; one between may be cheaper
+    assert model.t_opt_s == model.samples[int(np.argmin(costs))].time_s
     assert model.t_min_s < model.t_opt_s < model.t_max_s
+    times = [s.time_s for s in model.samples]
+    np.testing.assert_allclose(model(times), costs, rtol=1e-12)
     assert model.max_relative_error < 0.1
 
 

@@ -13,6 +13,7 @@ from energy_planner.nodes import conversions
 from energy_planner.nodes import qos
 from energy_planner.nodes.cost_model import CostModelNode
 from energy_planner.nodes.trajectory_service import TrajectoryServiceNode
+from energy_planner.scheduling.build import INTERMEDIATE_STAGE
 from rostools import call, ros_session, spin_until_done
 
 A = [0.0, -1.8, 1.6, -1.4, -1.57, 0.0]
@@ -64,25 +65,28 @@ def build(session, goal, timeout_s=120):
     return result.result().result, feedback
 
 
-def test_build_feeds_back_four_stages_caches_and_publishes(session):
+def test_build_feeds_back_every_stage_caches_and_publishes(session):
     executor, _, get, published = session
     answer, feedback = build(session, BuildCostModel.Goal(task_id='p1', problem=task()))
     assert answer.success, answer.message
     assert not answer.from_cache
-    assert [f.stage for f in feedback] == [1, 2, 3, 4]
+    stages = [f.stage for f in feedback]
+    assert stages[:4] == [1, 2, 3, 4] and set(stages[4:]) <= {INTERMEDIATE_STAGE}
+    progress = [f.progress for f in feedback]
+    assert progress == sorted(progress) and progress[-1] == pytest.approx(1.0)
     model = answer.model
     assert model.task_id == 'p1' and model.form == CostModelMsg.EFFORT_FORM
     assert len(model.coefficients) == 3
     times = model.sample_times_s
-    assert times[0] == pytest.approx(model.t_min_s) and times[-1] == pytest.approx(model.t_max_s)
+    assert len(times) == len(stages)                        # T1..T4, then those between
+    assert times[0] == pytest.approx(model.t_min_s) and times[3] == pytest.approx(model.t_max_s)
     assert times[0] <= times[1] < times[2] < times[3]
     assert times[2] == pytest.approx(0.5 * (times[1] + times[3]))
     assert times[3] == pytest.approx(3.0 * times[1])       # default long_time_factor
-    # T2 is the least-energy sample; the model reproduces its samples reasonably.
-    assert model.sample_costs[1] == min(model.sample_costs)
+    # T2 is the least-energy sample of the four; the model meets every sample.
+    assert model.sample_costs[1] == min(model.sample_costs[:4])
     core = conversions.cost_model_from_msg(model)
-    np.testing.assert_allclose(core(np.array(times)), model.sample_costs,
-                               rtol=max(model.max_relative_error, 1e-9) + 1e-9)
+    np.testing.assert_allclose(core(np.array(times)), model.sample_costs, rtol=1e-9)
 
     again, feedback = build(session, BuildCostModel.Goal(task_id='p1', problem=task()))
     assert again.success and again.from_cache and not feedback

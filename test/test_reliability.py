@@ -63,6 +63,7 @@ from energy_planner.nodes.cost_model import CostModelNode
 from energy_planner.nodes.trajectory_service import REQUEST_QUEUE, TrajectoryServiceNode
 from energy_planner.resources import robot_config
 from energy_planner.robot import load_robot
+from energy_planner.scheduling import build
 from energy_planner.scheduling.cache import TABLE, CostModelCache
 from energy_planner.trajectory.solver_process import CANCEL_GRACE_S, hard_stop_s
 from rostools import ros_session, spin_until_done
@@ -873,11 +874,13 @@ def get_model(builder, request):
 
 
 def check_model(model):
-    """A built model: four samples spanning [t_min_s, t_max_s], T2 < T3 < T4, t_opt_s at
-    the cheapest, a finite fit. (T1 is not always below T2: within a budget of 1 s the
-    minimum-time solve may stop above the minimum; docs/RELIABILITY.md.)"""
+    """A built model: T1 … T4 and up to three samples between them, spanning [t_min_s,
+    t_max_s], T2 < T3 < T4, t_opt_s at the cheapest, a finite fit. (T1 is not always below
+    T2: within a budget of 1 s the minimum-time solve may stop above the minimum;
+    docs/RELIABILITY.md.)"""
     times, costs = list(model.sample_times_s), list(model.sample_costs)
-    assert len(times) == 4 and len(costs) == 4 and len(model.sample_slopes) == 4
+    assert 4 <= len(times) <= 4 + build.MAX_INTERMEDIATE
+    assert len(costs) == len(times) == len(model.sample_slopes)
     assert min(times) == pytest.approx(model.t_min_s)
     assert max(times) == pytest.approx(model.t_max_s) == pytest.approx(times[3])
     assert times[1] < times[2] < times[3]
@@ -1417,7 +1420,8 @@ def _check_cache_file(path: Path, acknowledged: dict) -> int:
         for key in cache.keys():
             model = cache.get(key)                  # raises CacheError on a damaged entry
             metadata = cache.get_metadata(key)
-            assert len(model.samples) == 4 and np.all(np.isfinite(model.coefficients))
+            assert 4 <= len(model.samples) <= 4 + build.MAX_INTERMEDIATE
+            assert np.all(np.isfinite(model.coefficients))
             assert {'robot_id', 'task_id', 'objective', 'built_at_ns', 'build_time_s',
                     'options'} <= set(metadata)
         for key, built_at_ns in acknowledged.items():

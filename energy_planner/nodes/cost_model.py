@@ -346,7 +346,7 @@ class CostModelNode(Node):
             def progress(p: BuildProgress):
                 goal_handle.publish_feedback(BuildCostModel.Feedback(
                     stage=p.stage, execution_time_s=float(p.execution_time_s),
-                    cost=float(p.cost), progress=p.stage / 4.0))
+                    cost=float(p.cost), progress=p.fraction))
 
             started = time.monotonic()
             solver = RosSolver(self.pool, goal.problem, lambda: goal_handle.is_cancel_requested)

@@ -14,10 +14,23 @@ At each Tᵢ the cost C*(Tᵢ) comes from the energy-optimal solve at that given
 its slope dC*/dT from the envelope theorem (``trajectory.sensitivity``); at an interior
 free-time optimum the slope is zero. Solves continue from each other (T₁ from the
 time-optimal motion, T₂ from T₁, T₃ from T₂, T₄ from T₃; each also tries the default
-initial guess and keeps the better), so that the samples lie on one smooth branch of C*(T) rather than
-on whichever local minimum a cold start finds (the jagged curve of thesis Fig. 4.4). If
+initial guess and keeps the better), so that the samples lie on one smooth branch of C*(T)
+rather than on whichever local minimum a cold start finds (the jagged curve of thesis Fig. 4.4). If
 T₃ or T₄ turns out cheaper than T₂, the free-time solve had stopped in a local minimum:
 it is continued from the cheaper sample and T₃, T₄ are placed anew.
+
+Then one more solve at the midpoint of every gap between neighbouring samples wider than
+INTERMEDIATE_GAP, continued from the earlier of the two: the model interpolates the
+form's residuals between its samples (``cost_model``), and over the gaps the four leave
+(T₂ to T₃ is half of [T₂, T₄]) C*(T) changes shape where θ*(T) changes: on P1 of the
+shared benchmark a direct sweep rises 7% above C*(T₂) between T₂ and T₃ and falls back.
+An intermediate solve that fails is left out, and the model spans the wider gap.
+
+Last, every sample that costs more than both of its neighbours in time is solved again,
+continued from the later neighbour (each sample was continued from an earlier one), and
+the cheaper of the two solves stays: a sample stuck in a local minimum stands out so, and
+the model, which meets every sample, would carry it. A true bump of C*(T) costs one solve
+and stays (P1).
 
 The solves themselves come from a ``TaskSolver``: in process (``LocalSolver``) or over ROS
 (the cost_model node asks trajectory_service).
@@ -25,6 +38,7 @@ The solves themselves come from a ``TaskSolver``: in process (``LocalSolver``) o
 from __future__ import annotations
 
 import dataclasses
+import logging
 from dataclasses import dataclass
 from typing import Callable, Protocol
 
@@ -43,6 +57,13 @@ T1_MARGIN = 0.01
 # T₂ closer than this (relative) to T₁ means the free-time optimum sits at the minimum
 # time: its slope is not zero and must be computed.
 BOUNDARY_OPTIMUM = 0.01
+# Neighbouring samples further apart than this, relative to the earlier time, get an
+# intermediate sample at their midpoint (T₁ and a T₂ at the minimum time do not).
+INTERMEDIATE_GAP = 0.05
+# The four samples leave at most three gaps.
+MAX_INTERMEDIATE = 3
+
+log = logging.getLogger(__name__)
 
 
 @dataclass(frozen=True)
@@ -79,9 +100,13 @@ class TaskSolver(Protocol):
 
 @dataclass(frozen=True)
 class BuildProgress:
-    stage: int              # 1 … 4: Tᵢ just solved
+    stage: int              # 1 … 4: Tᵢ just solved; INTERMEDIATE_STAGE: a sample between
     execution_time_s: float
     cost: float
+    fraction: float         # of the build's solves done, 0 … 1
+
+
+INTERMEDIATE_STAGE = 5
 
 
 def build_cost_model(problem: TrajectoryProblem, solver: TaskSolver, *,
@@ -96,10 +121,12 @@ def build_cost_model(problem: TrajectoryProblem, solver: TaskSolver, *,
         InfeasibleError: ``t_max_s`` does not exceed the free-time optimum.
     """
     form = ModelForm.for_objective(problem.objective)
+    planned = 4 + MAX_INTERMEDIATE
 
-    def report(stage, solve):
+    def report(stage, solve, done=None):
         if progress is not None:
-            progress(BuildProgress(stage, solve.duration_s, solve.cost))
+            progress(BuildProgress(stage, solve.duration_s, solve.cost,
+                                   (stage if done is None else done) / planned))
 
     fastest = solver.minimum_time(problem)
     t1_s = (1.0 + T1_MARGIN) * fastest.duration_s
@@ -120,9 +147,52 @@ def build_cost_model(problem: TrajectoryProblem, solver: TaskSolver, *,
         report(2, t2)
         t3, t4 = _long_times(problem, solver, t2, t_max_s, long_time_factor)
     report(3, t3)
+    gaps = _gaps((t1, t2, t3, t4))
+    planned = 4 + len(gaps)
     report(4, t4)
-    samples = [CostSample(s.duration_s, s.cost, s.slope) for s in (t1, t2, t3, t4)]
+    between = []
+    for done, (earlier, later) in enumerate(gaps, start=5):
+        midpoint = 0.5 * (earlier.duration_s + later.duration_s)
+        try:
+            between.append(solver.at_duration(problem, midpoint, earlier))
+        except SolveFailed as error:
+            log.warning('cost model: the intermediate sample is left out: %s', error)
+            continue
+        report(INTERMEDIATE_STAGE, between[-1], done)
+    solves = _without_spikes(problem, solver, [t1, t2, t3, t4, *between])
+    samples = [CostSample(s.duration_s, s.cost, s.slope) for s in solves]
     return fit(form, samples, value_weight=value_weight)
+
+
+def _without_spikes(problem, solver, solves: list[Solve]) -> list[Solve]:
+    """``solves`` with each one dearer than both neighbours in time solved again from the
+    later neighbour, where that is cheaper (same order; a failed re-solve keeps the
+    first). Passes repeat while one changes a sample, since a repaired sample can leave
+    its neighbour a spike; each sample is solved again at most once."""
+    out = list(solves)
+    order = sorted(range(len(out)), key=lambda i: out[i].duration_s)
+    tried, changed = set(), True
+    while changed:
+        changed = False
+        for before, i, after in zip(order, order[1:], order[2:]):
+            if i in tried or out[i].cost <= max(out[before].cost, out[after].cost):
+                continue
+            tried.add(i)
+            try:
+                again = solver.at_duration(problem, out[i].duration_s, out[after])
+            except SolveFailed as error:
+                log.warning('cost model: the sample stays as it was: %s', error)
+                continue
+            if again.cost < out[i].cost:
+                out[i], changed = again, True
+    return out
+
+
+def _gaps(solves) -> list[tuple[Solve, Solve]]:
+    """Neighbouring solves in time further apart than INTERMEDIATE_GAP (relative)."""
+    ordered = sorted(solves, key=lambda s: s.duration_s)
+    return [(a, b) for a, b in zip(ordered, ordered[1:])
+            if b.duration_s - a.duration_s > INTERMEDIATE_GAP * a.duration_s]
 
 
 def _least_energy(problem, solver, t1: Solve, free: Solve) -> Solve:

@@ -16,6 +16,18 @@ with A, A′ the basis functions and their derivatives at T_i, b the optimal cos
 their slopes dC*/dT by the envelope theorem, in the thesis's units (seconds), unscaled:
 with costs of order 10²–10⁴ and times of order 1 s the values dominate the fit even at
 ω = 0.1, and the slopes decide the shape between samples.
+
+Where θ*(T) does not stay constant, the form cannot follow C*(T): over [T₁, T₄] the
+optimum of a UR10 task changes its motion (P1 of the shared benchmark rises by 7% between
+T₂ and T₃ and falls again; the best coefficients of the form still miss a direct sweep by
+4%). The model therefore adds to the fitted form the residuals at the samples,
+interpolated by the monotone piecewise cubic of Fritsch and Carlson,
+
+    C(T) = Σ_p G_p T^p + r(T),    r(T_i) = C*(T_i) − Σ_p G_p T_i^p,
+
+so that it passes through every optimization and, between two of them, moves by a
+cubic of the residuals that overshoots neither neighbour. The build adds samples between
+the four (``build``), where the residual would otherwise be left to the form.
 """
 from __future__ import annotations
 
@@ -75,10 +87,13 @@ class CostModel:
         form: Which of the forms of eq. 4.3.10.
         coefficients: G, one per term of the form.
         t_min_s: T₁, the minimum feasible execution time.
-        t_opt_s: T₂, the execution time of least energy.
+        t_opt_s: The execution time of least energy: the cheapest sample (T₂, unless one
+            between is cheaper).
         t_max_s: T₄, the end of the fitted range.
-        samples: The optimizations the fit used.
-        max_relative_error: Largest |C(T_i) − C*(T_i)| / C*(T_i) over the samples.
+        samples: The optimizations the fit used: T₁ … T₄, then the samples between them.
+        max_relative_error: Largest relative error of the fitted form alone (without the
+            interpolated residual, through which the model meets every sample) over the
+            samples: how well eq. 4.3.10 describes the task.
     """
 
     form: ModelForm
@@ -89,14 +104,20 @@ class CostModel:
     samples: tuple[CostSample, ...]
     max_relative_error: float
 
+    def __post_init__(self):
+        times = np.array([s.time_s for s in self.samples], dtype=float)
+        residuals = np.array([s.cost for s in self.samples], dtype=float) - \
+            self.form.basis(times) @ self.coefficients if len(times) else np.zeros(0)
+        object.__setattr__(self, '_residual', MonotoneCubic(times, residuals))
+
     def __call__(self, t):
         """C*(T); a scalar for a scalar T, else an array."""
-        value = self.form.basis(t) @ self.coefficients
+        value = self.form.basis(t) @ self.coefficients + self._residual(t)
         return float(value[0]) if np.ndim(t) == 0 else value
 
     def slope(self, t):
         """dC*/dT."""
-        value = self.form.basis_derivative(t) @ self.coefficients
+        value = self.form.basis_derivative(t) @ self.coefficients + self._residual.slope(t)
         return float(value[0]) if np.ndim(t) == 0 else value
 
     def to_dict(self) -> dict:
@@ -117,8 +138,8 @@ class CostModel:
 
 
 def fit(form: ModelForm, samples, *, value_weight: float = DEFAULT_VALUE_WEIGHT) -> CostModel:
-    """The weighted least-squares fit of thesis 4.3.3 through ``samples`` (≥ 2), ordered
-    T₁ … T₄ (T₂ is the sample of least cost)."""
+    """The weighted least-squares fit of thesis 4.3.3 through ``samples`` (≥ 2): T₁ … T₄,
+    then any samples between them; the cheapest gives ``t_opt_s``."""
     samples = tuple(samples)
     if len(samples) < 2:
         raise ValueError('a cost model needs at least two samples')
@@ -141,3 +162,59 @@ def fit(form: ModelForm, samples, *, value_weight: float = DEFAULT_VALUE_WEIGHT)
     return CostModel(form=form, coefficients=coefficients, t_min_s=float(t.min()),
                      t_opt_s=best.time_s, t_max_s=float(t.max()), samples=samples,
                      max_relative_error=error)
+
+
+class MonotoneCubic:
+    """The piecewise cubic Hermite interpolant of Fritsch and Carlson through (x_i, y_i):
+    at each interior x_i the slope is the weighted harmonic mean of the neighbouring
+    secants (zero where they differ in sign or one is zero), at the ends the end secant,
+    so that y moves monotonically between neighbours wherever the data do. Constant
+    beyond the ends (their values); zero without points. Points closer than 10⁻⁹ s to an
+    earlier one are left out (equal times would leave the cubic undefined)."""
+
+    def __init__(self, x: np.ndarray, y: np.ndarray):
+        order = np.argsort(x, kind='stable')
+        x, y = np.asarray(x, dtype=float)[order], np.asarray(y, dtype=float)[order]
+        keep = np.concatenate([[True], np.diff(x) > 1e-9]) if len(x) else np.zeros(0, bool)
+        self.x, self.y = x[keep], y[keep]
+        self.m = np.zeros_like(self.y)
+        if len(self.x) < 2:
+            return
+        h = np.diff(self.x)
+        secant = np.diff(self.y) / h
+        self.m[0], self.m[-1] = secant[0], secant[-1]
+        w1, w2 = 2.0 * h[1:] + h[:-1], h[1:] + 2.0 * h[:-1]
+        same_sign = secant[:-1] * secant[1:] > 0.0
+        with np.errstate(divide='ignore', invalid='ignore'):
+            mean = (w1 + w2) / (w1 / secant[:-1] + w2 / secant[1:])
+        self.m[1:-1] = np.where(same_sign, mean, 0.0)
+
+    def _locate(self, t):
+        """t as an array, its span i, the span's length h and u = (t − x_i)/h ∈ [0, 1]
+        (t clamped to the ends)."""
+        t = np.atleast_1d(np.asarray(t, dtype=float))
+        inside = np.clip(t, self.x[0], self.x[-1])
+        i = np.clip(np.searchsorted(self.x, inside) - 1, 0, len(self.x) - 2)
+        h = self.x[i + 1] - self.x[i]
+        return t, i, h, (inside - self.x[i]) / h
+
+    def _combine(self, i, h, basis) -> np.ndarray:
+        """Σ of the Hermite basis (h00, h10, h01, h11) times (y_i, h m_i, y_i+1, h m_i+1)."""
+        h00, h10, h01, h11 = basis
+        return (h00 * self.y[i] + h10 * h * self.m[i] + h01 * self.y[i + 1] +
+                h11 * h * self.m[i + 1])
+
+    def __call__(self, t) -> np.ndarray:
+        if len(self.x) < 2:
+            return np.full(np.shape(np.atleast_1d(t)), self.y[0] if len(self.y) else 0.0)
+        t, i, h, u = self._locate(t)
+        return self._combine(i, h, (2 * u ** 3 - 3 * u ** 2 + 1, u ** 3 - 2 * u ** 2 + u,
+                                    -2 * u ** 3 + 3 * u ** 2, u ** 3 - u ** 2))
+
+    def slope(self, t) -> np.ndarray:
+        if len(self.x) < 2:
+            return np.zeros(np.shape(np.atleast_1d(t)))
+        t, i, h, u = self._locate(t)
+        value = self._combine(i, h, (6 * u ** 2 - 6 * u, 3 * u ** 2 - 4 * u + 1,
+                                     -6 * u ** 2 + 6 * u, 3 * u ** 2 - 2 * u)) / h
+        return np.where((t < self.x[0]) | (t > self.x[-1]), 0.0, value)
