@@ -4,9 +4,10 @@ the task is its robot, waypoints and objective).
 
 For every problem, with default ``SolverOptions``:
 
-* the four-point build (``scheduling.build.build_cost_model`` with ``LocalSolver``):
-  build time, the time-optimal T_min, T₁ … T₄, the samples (cost, slope by the envelope
-  theorem), the coefficients of eq. 4.3.10 and the fit error at the samples;
+* the build (``scheduling.build.build_cost_model`` with ``LocalSolver``): build time,
+  the time-optimal T_min, T₁ … T₄ and the samples between them, each with its cost and
+  slope by the envelope theorem, the coefficients of eq. 4.3.10 and the error of the form
+  alone at the samples (the model adds the interpolated residuals);
 * a direct sweep of C*(T) at evenly spaced times over [T₁, T₄], each solved by
   continuation (``plan(problem, initial=[warm start from the previous sweep point,
   default initial guess])``; the first point starts from the build's time-optimal
@@ -54,7 +55,8 @@ import numpy as np
 
 from bench import common
 from energy_planner.problem_file import ProblemSpec, load_problem_file
-from energy_planner.scheduling.build import T1_MARGIN, LocalSolver, Solve, build_cost_model
+from energy_planner.scheduling.build import (INTERMEDIATE_GAP, INTERMEDIATE_STAGE, T1_MARGIN,
+                                             LocalSolver, Solve, build_cost_model)
 from energy_planner.scheduling.cache import CostModelCache
 from energy_planner.scheduling.cost_model import CostModel
 from energy_planner.scheduling.task import cache_key
@@ -156,7 +158,7 @@ class _RecordingSolver(LocalSolver):
 
 def _build(spec: ProblemSpec) -> tuple[dict, TrajectoryProblem, CostModel | None,
                                       _RecordingSolver]:
-    """The four-point build of one task with ``LocalSolver`` and default options."""
+    """The build of one task with ``LocalSolver`` and default options."""
     problem = spec.problem(SolverOptions())
     solver = _RecordingSolver()
     stages = []
@@ -164,8 +166,8 @@ def _build(spec: ProblemSpec) -> tuple[dict, TrajectoryProblem, CostModel | None
     def progress(p):
         stages.append({'stage': p.stage, 'time_s': p.execution_time_s, 'cost': p.cost,
                        'at_s': time.perf_counter() - started})
-        common.progress(f'    T{p.stage} = {p.execution_time_s:.4f} s: C* = '
-                        f'{common.fmt(p.cost, 6)}')
+        name = 'between' if p.stage == INTERMEDIATE_STAGE else f'T{p.stage} ='
+        common.progress(f'    {name} {p.execution_time_s:.4f} s: C* = {common.fmt(p.cost, 6)}')
 
     record = {'id': spec.problem_id, 'short_id': short_id(spec.problem_id),
               'objective': problem.objective.value, 'unit': UNITS[problem.objective],
@@ -279,11 +281,16 @@ def _backward_sweep(problem: TrajectoryProblem, solver: _RecordingSolver,
 
 
 def _best_known(points: list[dict], backward: list[dict]) -> None:
-    """Each point's best known C*(T): the least of the upward sweep, the downward sweep
-    and the time-scaled build solutions (all feasible points), and the model's error
-    against it."""
+    """Each point's swept C*(T), the lesser of the upward and the downward sweep (each a
+    feasible point at T, so an upper bound on C*(T): where the two differ, one of them is
+    caught in a local minimum), and its best known C*(T), the least of the two sweeps and
+    the time-scaled build solutions; and the model's errors against both."""
     for p, b in zip(points, backward):
         p['backward_cost'] = b['cost']
+        swept = [c for c in (p['cost'], b['cost']) if math.isfinite(c)]
+        p['swept'] = min(swept) if swept else math.nan
+        p['rel_error_swept'] = abs(p['model_cost'] - p['swept']) / abs(p['swept']) \
+            if swept else math.nan
         known = [c for c in (p['cost'], b['cost'], p['scaled_bound']) if math.isfinite(c)]
         p['best_known'] = min(known) if known else math.nan
         p['rel_error_best_known'] = abs(p['model_cost'] - p['best_known']) / \
@@ -338,7 +345,7 @@ def _form_fit(model: CostModel, points: list[dict]) -> dict:
     if len(solved) < len(model.coefficients):
         return {'available': False}
     t = np.array([p['time_s'] for p in solved])
-    c = np.array([p['cost'] for p in solved])
+    c = np.array([p['swept'] for p in solved])
     basis = model.form.basis(t)
     # Relative least squares: the target is |C − C*| / C*, not absolute differences.
     weights = 1.0 / np.abs(c)
@@ -350,14 +357,15 @@ def _form_fit(model: CostModel, points: list[dict]) -> dict:
 
 def _sweep_summary(build: dict, points: list[dict]) -> dict:
     solved = [p for p in points if p['success']]
-    errors = [p['rel_error'] for p in solved]
-    worst = max(solved, key=lambda p: p['rel_error'], default=None)
+    errors = [p['rel_error_swept'] for p in solved]
+    worst = max(solved, key=lambda p: p['rel_error_swept'], default=None)
     samples = build['samples']
     out = {'points': len(points), 'solved': len(solved),
            'failed_times_s': [p['time_s'] for p in points if not p['success']],
            'max_rel_error': max(errors, default=math.nan),
            'max_rel_error_time_s': worst['time_s'] if worst else math.nan,
            'mean_rel_error': statistics.fmean(errors) if errors else math.nan,
+           'max_rel_error_upward': max((p['rel_error'] for p in solved), default=math.nan),
            'solve_time_s': common.summary(p['solve_time_s'] for p in points),
            'sweep_time_s': sum(p['solve_time_s'] for p in points)}
     # The sweep's ends are the build's T1 and T4: the same problems solved again.
@@ -366,7 +374,7 @@ def _sweep_summary(build: dict, points: list[dict]) -> dict:
                                                                    sample['cost'])
     # Something cheaper than the free-time optimum C*(T2) means T2 is not the global one.
     out['sweep_min_vs_t2'] = common.relative_difference(
-        min((p['cost'] for p in solved), default=math.nan), samples[1]['cost'])
+        min((p['swept'] for p in solved), default=math.nan), samples[1]['cost'])
     # Points where a time-scaled build solution beats the sweep: the sweep missed a
     # cheaper basin there, so part of the error is the sweep's, not the model's.
     above = [p for p in solved if math.isfinite(p['scaled_bound']) and
@@ -631,11 +639,11 @@ def _throughput_run(tasks, workers: int, variant: str, domain_id: int, env: dict
                         last_event[0] = time.monotonic()
                         feedback_count[0] += 1
                         stage = message.feedback.stage
-                        if stages.get(task_id) != stage:
-                            stages[task_id] = stage
-                            common.progress(f'    {task_id}: T{stage} = '
-                                            f'{message.feedback.execution_time_s:.4f} s '
-                                            f'({time.monotonic() - sent:.1f} s)')
+                        stages[task_id] = stage
+                        name = 'between' if stage == INTERMEDIATE_STAGE else f'T{stage} ='
+                        common.progress(f'    {task_id}: {name} '
+                                        f'{message.feedback.execution_time_s:.4f} s '
+                                        f'({time.monotonic() - sent:.1f} s)')
                     return callback
 
                 sent = time.monotonic()
@@ -805,22 +813,23 @@ def _plot_fit(problems: list[dict], path: Path) -> None:
         model = CostModel.from_dict(b['model'])
         solved = [q for q in p['sweep'] if q['success']]
         ax.plot([q['time_s'] for q in solved], [q['cost'] for q in solved], 'o-',
-                color='tab:blue', markersize=4, label='swept C*(T) (continuation)')
+                color='tab:blue', markersize=4, label='upward sweep (continuation)')
         back = [q for q in p.get('backward_sweep', []) if q['success']]
         if back:
             ax.plot([q['time_s'] for q in back], [q['cost'] for q in back], 'x--',
                     color='tab:cyan', markersize=4, linewidth=0.9,
-                    label='downward sweep from T4 (diagnostic)')
+                    label='downward sweep from T4')
         bound = [(q['time_s'], q['scaled_bound']) for q in p['sweep']
                  if math.isfinite(q['scaled_bound'])]
         if bound:
             ax.plot(*zip(*bound), ':', color='tab:green', linewidth=1.0, alpha=0.7,
                     label='best build solution time-scaled to T')
         t = np.linspace(model.t_min_s, model.t_max_s, 300)
-        ax.plot(t, model(t), '-', color='tab:red', label='fitted C(T), eq. 4.3.10')
+        ax.plot(t, model(t), '-', color='tab:red',
+                label='model C(T): eq. 4.3.10 + interpolated residuals')
         ts = [s['time_s'] for s in b['samples']]
         cs = [s['cost'] for s in b['samples']]
-        ax.plot(ts, cs, 'ks', markersize=6, label='samples T1…T4')
+        ax.plot(ts, cs, 'ks', markersize=6, label='samples (T1…T4 and between)')
         span = 0.04 * (model.t_max_s - model.t_min_s)
         for s in b['samples']:
             if math.isfinite(s['slope']):
@@ -920,7 +929,7 @@ def _diagnosis(p: dict) -> str:
         parts.append(f'the downward sweep is cheaper at {s["backward_lower_points"]} points '
                      f'(by up to {_pct(s["backward_lower_max"])}): the continuations follow '
                      f'different branches')
-    if not all(x < y for x, y in zip(b['t_s'], b['t_s'][1:])):
+    if not all(x < y for x, y in zip(b['t_s'][:4], b['t_s'][1:4])):
         parts.append(f'the free-time solve returned T2 = {b["t_s"][1]:.4f} s, below T1 = '
                      f'{b["t_s"][0]:.4f} s, and the cheapest swept point is '
                      f'{_pct(-s["sweep_min_vs_t2"])} below C*(T2): T2 is a local optimum next '
@@ -931,7 +940,7 @@ def _diagnosis(p: dict) -> str:
     if form.get('available'):
         verdict = 'within' if form['max_rel_error'] <= SWEEP_TOLERANCE else 'outside'
         parts.append(f'the best fit of the form to the swept values is {verdict} the target '
-                     f'({_pct(form["max_rel_error"])}), the four-sample fit '
+                     f'({_pct(form["max_rel_error"])}), the model '
                      f'{_pct(s["max_rel_error"])}')
     known = s.get('max_rel_error_best_known', math.nan)
     if math.isfinite(known):
@@ -950,10 +959,11 @@ def _problem_table(p: dict) -> str:
     rows = [
         ('objective / model form', f'{b["objective"]} / {b["form"]} (eq. 4.3.10)'),
         ('sectors', b['sectors']),
-        ('build time (5 solves) [s]', f'{b["build_time_s"]:.2f}'),
+        (f'build time ({len(b["solves"])} solves) [s]', f'{b["build_time_s"]:.2f}'),
         ('T_min, time-optimal [s]', common.fmt(b['t_min_s'], 5)),
-        (f'T1 = (1 + {T1_MARGIN:g}) T_min, T2, T3, T4 [s]',
-         ', '.join(f'{t:.4f}' for t in b['t_s'])),
+        (f'T1 = (1 + {T1_MARGIN:g}) T_min, T2, T3, T4; between [s]',
+         ', '.join(f'{t:.4f}' for t in b['t_s'][:4]) + '; ' +
+         ', '.join(f'{t:.4f}' for t in b['t_s'][4:])),
         (f'samples C*(Ti) [{b["unit"]}]', ', '.join(common.fmt(x['cost'], 6) for x in samples)),
         (f'samples dC*/dT(Ti) [{b["unit"]}/s]', ', '.join(common.fmt(x['slope'], 4)
                                                           for x in samples)),
@@ -961,18 +971,19 @@ def _problem_table(p: dict) -> str:
                                               f'{common.fmt(x["model_slope"], 4)}'
                                               for x in samples)),
         ('coefficients G (T⁻³ …)', ', '.join(f'{g:.6g}' for g in b['coefficients'])),
-        ('fit error at the samples (max)', _pct(b['fit_error_samples'])),
+        ('error of the form alone at the samples (max)', _pct(b['fit_error_samples'])),
         ('samples in time order (T1 < T2 < T3 < T4)',
-         common.fmt(all(x < y for x, y in zip(b['t_s'], b['t_s'][1:])))
+         common.fmt(all(x < y for x, y in zip(b['t_s'][:4], b['t_s'][1:4])))
          + ('' if b['t_s'][0] < b['t_s'][1] else
             f' — the free-time optimum T2 lies below T1; the model\'s range starts at '
             f'{b["model_t_min_s"]:.4f} s')),
         ('model T_opt (sample of least cost) [s]', common.fmt(b['model_t_opt_s'], 5)),
         ('sweep range [s]', f'{p["sweep"][0]["time_s"]:.4f} … {p["sweep"][-1]["time_s"]:.4f}'),
         ('sweep points solved', f'{s["solved"]} of {s["points"]}'),
-        ('sweep error max |C − C*|/C* (at T)',
+        ('error vs the swept C*(T) = min(upward, downward sweep), max |C − C*|/C* (at T)',
          f'{_pct(s["max_rel_error"])} (T = {common.fmt(s["max_rel_error_time_s"], 4)} s)'),
-        ('sweep error mean', _pct(s['mean_rel_error'])),
+        ('error vs the swept C*(T), mean', _pct(s['mean_rel_error'])),
+        ('error vs the upward sweep alone, max', _pct(s.get('max_rel_error_upward'))),
         ('best fit of the form to the sweep values alone (max error)',
          _pct(form.get('max_rel_error'))),
         ('sweep above a time-scaled build solution (points, max excess)',
@@ -1042,6 +1053,11 @@ def _throughput_markdown(t: dict) -> list[str]:
         if any(r['variant'] == variant for r in t['runs']):
             out.append(f'- Speed-up 2 workers vs 1 ({variant}): ' +
                        (f'**{speedup:.2f}×**' if math.isfinite(speedup) else 'not available'))
+    cpus = len(os.sched_getaffinity(0))
+    out.append(f'- Each `trajectory_service` plans in one solver process per CPU it may run on '
+               f'({cpus} here), so one worker already keeps every core of this machine busy; a '
+               'second worker on the same host adds processes, not processors. Workers add '
+               'throughput on further hosts of the ROS domain.')
     full = [r for r in t['runs'] if r['goals'] == t['goals']]
     if any(r['variant'] == 'executable' and 'stalled' in (r.get('error') or '') for r in full) \
             and any(r['variant'] == 'workaround' and r.get('ok') for r in full):
@@ -1076,19 +1092,27 @@ def markdown(data: dict) -> str:
             'Each model is built by `build_cost_model(problem, LocalSolver())` with default '
             '`SolverOptions`: the time-optimal solve gives T_min, then solves at T1 = '
             f'(1 + {T1_MARGIN:g}) T_min, the free-time optimum T2, T4 = 3·T2 and T3 = '
-            '(T2 + T4)/2, with slopes dC*/dT by the envelope theorem and the weighted least '
-            'squares of the thesis. The model is then checked against a direct sweep of '
-            f'C*(T) at {data["sweep_points"]} times evenly over [T1, T4], each solved at the '
-            'given duration from [warm start from the previous sweep point, default initial '
-            'guess] (the first from the time-optimal motion; `plan` keeps the best feasible '
-            'start). Costs are the referee\'s (exact formulas on a uniform grid).', '',
-            'Diagnostics, not targets: a downward sweep at the same times by continuation from '
-            'the build\'s T4 solution (same two starts), and every solution of the build '
-            'uniformly time-scaled to each T (a feasible point: the constant-θ* curve the '
-            'model\'s form assumes). The *best known* C*(T) is the least of the two sweeps and '
-            'the time-scaled solutions; the *best form fit* is the least squares of eq. 4.3.10 '
-            'on the swept values alone, i.e. how well the form could do with perfect '
-            'coefficients.', '',
+            '(T2 + T4)/2, then one solve at the midpoint of every gap between neighbouring '
+            f'samples wider than {INTERMEDIATE_GAP:.0%} (each from the earlier sample), with '
+            'slopes dC*/dT by the '
+            'envelope theorem; the model is the weighted least squares of the thesis through '
+            'all samples plus the residuals at the samples interpolated by the monotone '
+            'piecewise cubic of Fritsch and Carlson (it meets every sample); a sample dearer '
+            'than both neighbours is solved again from the later one. The model is then '
+            f'checked against a direct sweep of C*(T) at {data["sweep_points"]} times evenly '
+            'over [T1, T4], solved at each given duration twice by continuation: upwards from '
+            'the build\'s time-optimal motion and downwards from its T4 solution, each point '
+            'from [warm start from the previous sweep point, default initial guess] (`plan` '
+            'keeps the best feasible start). Each is a feasible point at its T, an upper bound '
+            'on C*(T); the *swept C*(T)* is the lesser of the two (where they differ, one '
+            'continuation is caught in a local minimum), and the target is judged against it. '
+            'Costs are the referee\'s (exact formulas on a uniform grid).', '',
+            'Diagnostics, not targets: the error against the upward sweep alone, and every '
+            'solution of the build uniformly time-scaled to each T (a feasible point: the '
+            'constant-θ* curve the form assumes). The *best known* C*(T) is the least of the '
+            'two sweeps and the time-scaled solutions; the *best form fit* is the least '
+            'squares of eq. 4.3.10 on the swept values alone, i.e. how well the form could do '
+            'with perfect coefficients.', '',
             '### Overview', '']
     rows = []
     for p in data['problems']:
@@ -1099,11 +1123,11 @@ def markdown(data: dict) -> str:
             continue
         s = p['summary']
         rows.append((b['id'], common.fmt(b['t_min_s'], 4),
-                     ' / '.join(f'{t:.3f}' for t in b['t_s']), _pct(b['fit_error_samples']),
+                     ' / '.join(f'{t:.3f}' for t in b['t_s'][:4]), _pct(b['fit_error_samples']),
                      f'{b["build_time_s"]:.1f}', f'{s["solved"]}/{s["points"]}',
                      _pct(s['max_rel_error']), f'**{"PASS" if s["passed"] else "FAIL"}**'))
-    out += [common.table(('problem', 'T_min [s]', 'T1 / T2 / T3 / T4 [s]', 'fit error at samples',
-                          'build [s]', 'sweep solved', 'sweep error max',
+    out += [common.table(('problem', 'T_min [s]', 'T1 / T2 / T3 / T4 [s]', 'form error at samples',
+                          'build [s]', 'sweep solved', 'error vs swept C*(T), max',
                           f'≤ {SWEEP_TOLERANCE:.0%}'), rows), '']
     diagnoses = [(p['build']['id'], _diagnosis(p)) for p in data['problems']
                  if p['build']['ok'] and not p['summary']['passed']]
@@ -1201,7 +1225,7 @@ def run(out_dir: Path, quick: bool = False) -> dict:
             common.progress(f'    build failed: {build["error"]}')
             data['problems'].append(record)
             continue
-        common.progress(f'    built in {build["build_time_s"]:.1f} s; fit error at the samples '
+        common.progress(f'    built in {build["build_time_s"]:.1f} s; form error at the samples '
                         f'{_pct(build["fit_error_samples"])}; sweep of {n_points} points')
         entries.append((build['key'], model, {'task_id': spec.problem_id,
                                               'robot_id': problem.robot.robot_id,
@@ -1214,7 +1238,7 @@ def run(out_dir: Path, quick: bool = False) -> dict:
                       summary=_sweep_summary(build, points),
                       shape=_shape(points), form_fit=_form_fit(model, points))
         s = record['summary']
-        common.progress(f'    sweep error max {_pct(s["max_rel_error"])} at T = '
+        common.progress(f'    error vs the swept C*(T) max {_pct(s["max_rel_error"])} at T = '
                         f'{s["max_rel_error_time_s"]:.4g} s ({s["solved"]}/{s["points"]} '
                         f'solved, {s["sweep_time_s"]:.0f} s) → '
                         f'{"PASS" if s["passed"] else "FAIL"}')
