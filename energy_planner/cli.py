@@ -175,6 +175,8 @@ def _parser() -> argparse.ArgumentParser:
                       help='T4, the end of the fitted range (default: 3 x T2)')
     cost.add_argument('--weight', type=float, default=None, metavar='W',
                       help='omega, the weight of values against slopes in the fit')
+    cost.add_argument('--between', type=int, default=None, choices=range(4), metavar='N',
+                      help='solves between T1..T4, 0 to 3 (default 3; 0: only the four)')
     cost.add_argument('--sweep', type=int, default=0, metavar='N',
                       help='also optimize directly at N times over [T1, T4] and compare')
     cost.add_argument('--cache', type=Path, default=None, metavar='FILE.sqlite',
@@ -422,8 +424,8 @@ def _ratio(ours: float, theirs: float) -> str:
 # --- cost model -------------------------------------------------------------------------
 
 def _run_cost_model(args) -> int:
-    from energy_planner.scheduling.build import (INTERMEDIATE_STAGE, LocalSolver, SolveFailed,
-                                                 build_cost_model)
+    from energy_planner.scheduling.build import (DEFAULT_INTERMEDIATE_SAMPLES, INTERMEDIATE_STAGE,
+                                                 LocalSolver, SolveFailed, build_cost_model)
     from energy_planner.scheduling.cache import CostModelCache
     from energy_planner.scheduling.cost_model import DEFAULT_VALUE_WEIGHT
     from energy_planner.scheduling.task import cache_key
@@ -446,7 +448,10 @@ def _run_cost_model(args) -> int:
         try:
             model = build_cost_model(problem, LocalSolver(), t_max_s=args.t_max,
                                      value_weight=args.weight if args.weight is not None
-                                     else DEFAULT_VALUE_WEIGHT, progress=progress)
+                                     else DEFAULT_VALUE_WEIGHT,
+                                     intermediate_samples=DEFAULT_INTERMEDIATE_SAMPLES
+                                     if args.between is None else args.between,
+                                     progress=progress)
         except SolveFailed as error:
             print(f'{spec.problem_id}: build failed: {error}')
             return EXIT_PLAN_FAILED
@@ -456,8 +461,8 @@ def _run_cost_model(args) -> int:
     unit = COST_UNITS.get(problem.objective.value, '')
     terms = ' + '.join(f'{g:.6g}·T^{p}' for g, p in zip(model.coefficients, model.form.powers))
     print(f'{spec.problem_id}: C*(T) = {terms} + r(T)  [{unit}]')
-    print(f'  r: the residuals at the {len(model.samples)} samples, interpolated; range [T1, T4] = '
-          f'[{model.t_min_s:.4f}, {model.t_max_s:.4f}] s, least energy at '
+    print(f'  r: the residuals at the {len(model.samples)} samples, interpolated; range '
+          f'[T1, T4] = [{model.t_min_s:.4f}, {model.t_max_s:.4f}] s, least energy at '
           f'{model.t_opt_s:.4f} s; error of the form alone at the samples '
           f'{model.max_relative_error:.2%}')
     sweep = []

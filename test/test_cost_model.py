@@ -198,6 +198,22 @@ def test_a_repair_that_leaves_a_neighbour_a_spike_repairs_that_too(ur10):
     assert [c[1] for c in solver.calls[-2:]] == pytest.approx([t3, between])
 
 
+@pytest.mark.parametrize('count', [0, 1, 2])
+def test_fewer_samples_between_take_the_widest_gaps(ur10, count):
+    problem = TrajectoryProblem(ur10, (Waypoint(A), Waypoint(B)), options=SMALL)
+    stages = []
+    model = build_cost_model(problem, CurveSolver(), intermediate_samples=count,
+                             progress=stages.append)
+    t2 = 12.0 ** 0.25
+    # The gaps T2–T3 and T3–T4 (both T2 wide) before T1–T2 (T2 − T1), in time order.
+    between = [s.time_s for s in model.samples][4:]
+    assert len(between) == count and between == sorted(between)
+    assert all(min(abs(t - m) for m in (1.5 * t2, 2.5 * t2)) < 1e-9 for t in between)
+    assert stages[-1].fraction == pytest.approx(1.0)
+    with pytest.raises(ValueError, match='intermediate_samples'):
+        build_cost_model(problem, CurveSolver(), intermediate_samples=4)
+
+
 def test_an_intermediate_solve_that_fails_is_left_out(ur10):
     class FailingBetween(CurveSolver):
         def at_duration(self, problem, t, warm):

@@ -33,8 +33,10 @@ from rclpy.node import Node
 
 from energy_planner.errors import EnergyPlannerError, InvalidRequestError
 from energy_planner.nodes import conversions, qos, runtime
-from energy_planner.scheduling.build import (DEFAULT_LONG_TIME_FACTOR, BuildProgress, Solve,
-                                             SolveFailed, build_cost_model)
+from energy_planner.scheduling.build import (DEFAULT_INTERMEDIATE_SAMPLES,
+                                             DEFAULT_LONG_TIME_FACTOR, MAX_INTERMEDIATE,
+                                             BuildProgress, Solve, SolveFailed,
+                                             build_cost_model)
 from energy_planner.scheduling.cache import CostModelCache, default_cache_path
 from energy_planner.scheduling.cost_model import DEFAULT_VALUE_WEIGHT
 from energy_planner.scheduling.task import cache_key
@@ -216,16 +218,24 @@ class CostModelNode(Node):
                                                                'gives no t_max_s'))
         self.declare_parameter('value_weight', DEFAULT_VALUE_WEIGHT, ParameterDescriptor(
             description='omega of the weighted least squares (values vs slopes)'))
+        self.declare_parameter('intermediate_samples', DEFAULT_INTERMEDIATE_SAMPLES,
+                               ParameterDescriptor(description=f'Solves between T1..T4 (0 to '
+                                                               f'{MAX_INTERMEDIATE}; 0: only '
+                                                               f'the four)'))
         self.declare_parameter('solve_timeout_s', 300.0, ParameterDescriptor(
             description='How long one solve may take on a worker before the next is tried'))
 
         self.long_time_factor = self.get_parameter('long_time_factor').value
         self.value_weight = self.get_parameter('value_weight').value
+        self.intermediate_samples = self.get_parameter('intermediate_samples').value
         solve_timeout_s = self.get_parameter('solve_timeout_s').value
         runtime.check_parameter('long_time_factor', self.long_time_factor,
                                 1 < self.long_time_factor < np.inf, 'must be finite and > 1')
         runtime.check_parameter('value_weight', self.value_weight,
                                 0 <= self.value_weight <= 1, 'must be in [0, 1]')
+        runtime.check_parameter('intermediate_samples', self.intermediate_samples,
+                                0 <= self.intermediate_samples <= MAX_INTERMEDIATE,
+                                f'must be in 0..{MAX_INTERMEDIATE}')
         runtime.check_parameter('solve_timeout_s', solve_timeout_s,
                                 0 < solve_timeout_s < np.inf, 'must be finite and > 0')
         self.robots = runtime.load_robots(self.get_parameter('robots').value)
@@ -353,6 +363,7 @@ class CostModelNode(Node):
             model = build_cost_model(problem, solver, t_max_s=goal.t_max_s or None,
                                      long_time_factor=self.long_time_factor,
                                      value_weight=goal.value_weight or self.value_weight,
+                                     intermediate_samples=self.intermediate_samples,
                                      progress=progress)
             metadata = {'robot_id': problem.robot.robot_id, 'task_id': goal.task_id,
                         'objective': problem.objective.value, 'built_at_ns': time.time_ns(),

@@ -20,7 +20,8 @@ T₃ or T₄ turns out cheaper than T₂, the free-time solve had stopped in a l
 it is continued from the cheaper sample and T₃, T₄ are placed anew.
 
 Then one more solve at the midpoint of every gap between neighbouring samples wider than
-INTERMEDIATE_GAP, continued from the earlier of the two: the model interpolates the
+INTERMEDIATE_GAP (the widest ``intermediate_samples``, default all three), continued from
+the earlier of the two: the model interpolates the
 form's residuals between its samples (``cost_model``), and over the gaps the four leave
 (T₂ to T₃ is half of [T₂, T₄]) C*(T) changes shape where θ*(T) changes: on P1 of the
 shared benchmark a direct sweep rises 7% above C*(T₂) between T₂ and T₃ and falls back.
@@ -62,6 +63,7 @@ BOUNDARY_OPTIMUM = 0.01
 INTERMEDIATE_GAP = 0.05
 # The four samples leave at most three gaps.
 MAX_INTERMEDIATE = 3
+DEFAULT_INTERMEDIATE_SAMPLES = MAX_INTERMEDIATE
 
 log = logging.getLogger(__name__)
 
@@ -113,15 +115,19 @@ def build_cost_model(problem: TrajectoryProblem, solver: TaskSolver, *,
                      t_max_s: float | None = None,
                      long_time_factor: float = DEFAULT_LONG_TIME_FACTOR,
                      value_weight: float = DEFAULT_VALUE_WEIGHT,
+                     intermediate_samples: int = DEFAULT_INTERMEDIATE_SAMPLES,
                      progress: Callable[[BuildProgress], None] | None = None) -> CostModel:
-    """C*(T) of the task ``problem`` defines (its duration is ignored).
+    """C*(T) of the task ``problem`` defines (its duration is ignored), from T₁ … T₄ and
+    up to ``intermediate_samples`` (0 … MAX_INTERMEDIATE; 0: the thesis's four) between.
 
     Raises:
         SolveFailed: a solve failed (which one, and why).
         InfeasibleError: ``t_max_s`` does not exceed the free-time optimum.
     """
     form = ModelForm.for_objective(problem.objective)
-    planned = 4 + MAX_INTERMEDIATE
+    if not 0 <= intermediate_samples <= MAX_INTERMEDIATE:
+        raise ValueError(f'intermediate_samples must be in 0..{MAX_INTERMEDIATE}')
+    planned = 4 + intermediate_samples
 
     def report(stage, solve, done=None):
         if progress is not None:
@@ -147,7 +153,7 @@ def build_cost_model(problem: TrajectoryProblem, solver: TaskSolver, *,
         report(2, t2)
         t3, t4 = _long_times(problem, solver, t2, t_max_s, long_time_factor)
     report(3, t3)
-    gaps = _gaps((t1, t2, t3, t4))
+    gaps = _gaps((t1, t2, t3, t4), intermediate_samples)
     planned = 4 + len(gaps)
     report(4, t4)
     between = []
@@ -188,11 +194,14 @@ def _without_spikes(problem, solver, solves: list[Solve]) -> list[Solve]:
     return out
 
 
-def _gaps(solves) -> list[tuple[Solve, Solve]]:
-    """Neighbouring solves in time further apart than INTERMEDIATE_GAP (relative)."""
+def _gaps(solves, most: int) -> list[tuple[Solve, Solve]]:
+    """The ``most`` widest pairs of neighbouring solves in time further apart than
+    INTERMEDIATE_GAP (relative), in time order."""
     ordered = sorted(solves, key=lambda s: s.duration_s)
-    return [(a, b) for a, b in zip(ordered, ordered[1:])
+    gaps = [(a, b) for a, b in zip(ordered, ordered[1:])
             if b.duration_s - a.duration_s > INTERMEDIATE_GAP * a.duration_s]
+    widest = sorted(gaps, key=lambda g: g[0].duration_s - g[1].duration_s)[:most]
+    return sorted(widest, key=lambda g: g[0].duration_s)
 
 
 def _least_energy(problem, solver, t1: Solve, free: Solve) -> Solve:
