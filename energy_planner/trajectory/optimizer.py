@@ -386,7 +386,11 @@ class TrajectoryOptimizer:
 
     def _select_variable_hull_rows(self):
         """Keep the hull rows that depend on x. The others are constants (only given
-        boundary conditions and fixed durations enter them) and must already hold."""
+        boundary conditions and fixed durations enter them) and must already hold.
+
+        Row g = K vec(z) + offset − T^p depends on x where K has an entry in a column of
+        y_s = (vec z_s, T_s) that ∂y_s/∂x (at a perturbed initial guess, so that no
+        coupling vanishes by accident) reaches, or where p ≥ 1 and T_s is reached."""
         rng = np.random.default_rng(0)
         x0 = self.layout.initial_guess()
         probe = x0 + 0.1 * rng.standard_normal(x0.size)
@@ -395,9 +399,10 @@ class TrajectoryOptimizer:
         all_rows = np.arange(len(self._hull_k))
         self._hull_rows = []
         for s in range(self.problem.n_sectors):
-            z, T, jac_y = self.layout.sector_state(probe, s)
-            _, jac = self._hull_values(z, T, all_rows)
-            variable = np.any(jac @ jac_y != 0.0, axis=1)
+            _, _, jac_y = self.layout.sector_state(probe, s)
+            reached = np.any(jac_y != 0.0, axis=1)
+            variable = np.any(self._hull_k[:, reached[:-1]] != 0.0, axis=1) | \
+                ((self._hull_power > 0) & reached[-1])
             z0, T0, _ = self.layout.sector_state(x0, s)
             constant_values, _ = self._hull_values(z0, T0, all_rows[~variable])
             if constant_values.size and constant_values.max() > CONSTRAINT_TOLERANCE:

@@ -29,7 +29,7 @@ the convex-hull property (eq. 3.2.9).
 from __future__ import annotations
 
 from dataclasses import dataclass
-from functools import cached_property
+from functools import cached_property, lru_cache
 
 import numpy as np
 
@@ -162,6 +162,7 @@ class SectorSpline:
         return basis_matrix(knots, ORDER - r, s) @ self.derivative_maps[r] @ \
             self.reduced_to_control
 
+    @lru_cache(maxsize=None)
     def hull_matrix(self, r: int, refinement: int = 1) -> np.ndarray:
         """Control points of q̃^(r) as a map from z, which bound q̃^(r) (3.2.9).
 
@@ -170,13 +171,17 @@ class SectorSpline:
         more control points, which lie closer to it (the distance shrinks with the square
         of the span), so the convex-hull bound tightens towards the exact limit while
         staying sufficient, without adding decision variables.
+
+        Computed once per (k, r, refinement) for all problems (equal splines share the
+        cache: the knot insertion is most of a problem's set-up) and read-only.
         """
         control = self.derivative_maps[r] @ self.reduced_to_control
-        if refinement == 1:
-            return control
-        knots = self.knots[r:len(self.knots) - r] if r else self.knots
-        refined = refine_knots(knots, refinement)
-        return knot_insertion_matrix(knots, refined, ORDER - r) @ control
+        if refinement > 1:
+            knots = self.knots[r:len(self.knots) - r] if r else self.knots
+            refined = refine_knots(knots, refinement)
+            control = knot_insertion_matrix(knots, refined, ORDER - r) @ control
+        control.setflags(write=False)
+        return control
 
     def initial_interior(self, z_start: np.ndarray, z_end: np.ndarray) -> np.ndarray:
         """Interior control points spaced evenly between c₃ and c_{m−2}: a smooth initial
