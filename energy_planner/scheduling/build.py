@@ -15,17 +15,17 @@ its slope dC*/dT from the envelope theorem (``trajectory.sensitivity``); at an i
 free-time optimum the slope is zero. Solves continue from each other (T₁ from the
 time-optimal motion, T₂ from T₁, T₃ from T₂, T₄ from T₃; each also tries the default
 initial guess and keeps the better), so that the samples lie on one smooth branch of C*(T)
-rather than on whichever local minimum a cold start finds (the jagged curve of thesis Fig. 4.4). If
-T₃ or T₄ turns out cheaper than T₂, the free-time solve had stopped in a local minimum:
-it is continued from the cheaper sample and T₃, T₄ are placed anew.
+rather than on whichever local minimum a cold start finds (the jagged curve of thesis
+Fig. 4.4). If T₃ or T₄ turns out cheaper than T₂, the free-time solve had stopped in a
+local minimum: it is continued from the cheaper sample and T₃, T₄ are placed anew.
 
 Then one more solve at the midpoint of every gap between neighbouring samples wider than
 INTERMEDIATE_GAP (the widest ``intermediate_samples``, default all three), continued from
-the earlier of the two: the model interpolates the
-form's residuals between its samples (``cost_model``), and over the gaps the four leave
-(T₂ to T₃ is half of [T₂, T₄]) C*(T) changes shape where θ*(T) changes: on P1 of the
-shared benchmark a direct sweep rises 7% above C*(T₂) between T₂ and T₃ and falls back.
-An intermediate solve that fails is left out, and the model spans the wider gap.
+the earlier of the two. The model interpolates the form's residuals between its samples
+(``cost_model``), and over the gaps the four leave (T₂ to T₃ is half of [T₂, T₄]) C*(T)
+changes shape where θ*(T) changes: on P1 of the shared benchmark a direct sweep rises 7%
+above C*(T₂) between T₂ and T₃ and falls back. An intermediate solve that fails is left
+out, and the model spans the wider gap.
 
 Last, every sample that costs more than both of its neighbours in time is solved again,
 continued from the later neighbour (each sample was continued from an earlier one), and
