@@ -375,7 +375,8 @@ class CostModelNode(Node):
             self.get_logger().info(
                 f'built cost model {goal.task_id!r} in {metadata["build_time_s"]:.1f} s: '
                 f'T in [{model.t_min_s:.3f}, {model.t_max_s:.3f}] s, optimum at '
-                f'{model.t_opt_s:.3f} s, fit error {model.max_relative_error:.2%}')
+                f'{model.t_opt_s:.3f} s, {len(model.samples)} samples, form error '
+                f'{model.max_relative_error:.2%}')
             return finish(ErrorCode.SUCCESS, 'built')
         except Canceled:
             return finish(ErrorCode.CANCELED, 'canceled')
