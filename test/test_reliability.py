@@ -1320,6 +1320,7 @@ def test_a_cache_file_of_another_kind_stops_cost_model_and_is_left_untouched(tmp
     pytest.param('cost_model', 'long_time_factor:=0.5', marks=LONG_ONLY),
     pytest.param('cost_model', 'value_weight:=2.0', marks=LONG_ONLY),
     ('cost_model', 'intermediate_samples:=4'),
+    ('scheduler', 'build_timeout_s:=0.0'),
 ])
 def test_a_bad_parameter_stops_the_node_naming_it(tmp_path, executable, parameter):
     args = [_executable(executable), '--ros-args', '-r', '__ns:=/rel_param', '-p', parameter]

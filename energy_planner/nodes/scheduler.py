@@ -134,7 +134,10 @@ class SchedulerNode(Node):
         self.declare_parameter('n_time_points', 0, ParameterDescriptor(
             description='N_t of the dynamic program; 0: the cell file\'s'))
         self.declare_parameter('solve_timeout_s', 600.0, ParameterDescriptor(
-            description='How long one cost-model build or trajectory solve may take'))
+            description='How long one trajectory solve may take'))
+        self.declare_parameter('build_timeout_s', 3600.0, ParameterDescriptor(
+            description='How long one cost-model build may take (up to eight solves and '
+                        'their re-solves, queued behind other builds on the workers)'))
         self.declare_parameter('journal_path', '', ParameterDescriptor(
             description='Durable state (arrivals, started tasks) for a restart; empty: '
                         '$ROS_HOME/energy_planner/scheduler_<cell>_<objective>.jsonl'))
@@ -152,6 +155,9 @@ class SchedulerNode(Node):
         timeout_s = float(self.get_parameter('solve_timeout_s').value)
         runtime.check_parameter('solve_timeout_s', timeout_s, 0 < timeout_s < math.inf,
                                 'must be finite and > 0')
+        build_timeout_s = float(self.get_parameter('build_timeout_s').value)
+        runtime.check_parameter('build_timeout_s', build_timeout_s,
+                                0 < build_timeout_s < math.inf, 'must be finite and > 0')
         self.cell = load_cell(self.get_parameter('cell').value)
         journal = CellJournal(self.get_parameter('journal_path').value or
                               default_journal_path(self.cell.cell_id, objective),
@@ -161,7 +167,8 @@ class SchedulerNode(Node):
         self.pool = WorkerPool(self, self.get_parameter('workers').value, timeout_s, group)
         self.core = CellScheduler(
             self.cell, Objective(objective),
-            RosModels(self, self.get_parameter('cost_model_action').value, timeout_s, group),
+            RosModels(self, self.get_parameter('cost_model_action').value, build_timeout_s,
+                      group),
             RosPlanner(self, self.pool, self.cell.sample_period_s),
             n_time_points=n_time_points or None, journal=journal)
         self.schedule_publisher = self.create_publisher(ScheduleMsg, 'schedule', qos.LATEST)
