@@ -27,12 +27,13 @@ from energy_planner_msgs.msg import CostModel as CostModelMsg, ErrorCode
 from energy_planner_msgs.msg import TrajectoryProblem as ProblemMsg
 from energy_planner_msgs.srv import GetCostModel
 from rcl_interfaces.msg import ParameterDescriptor
-from rclpy.action import ActionClient, ActionServer, CancelResponse, GoalResponse
+from rclpy.action import ActionServer, CancelResponse, GoalResponse
 from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.node import Node
 
 from energy_planner.errors import EnergyPlannerError, InvalidRequestError
 from energy_planner.nodes import conversions, qos, runtime
+from energy_planner.nodes.action_client import ActionClient
 from energy_planner.scheduling.build import (DEFAULT_INTERMEDIATE_SAMPLES,
                                              DEFAULT_LONG_TIME_FACTOR, MAX_INTERMEDIATE,
                                              BuildProgress, Solve, SolveFailed,

@@ -37,7 +37,6 @@ from energy_planner_msgs.msg import ObjectArrival as ObjectArrivalMsg
 from energy_planner_msgs.msg import Schedule as ScheduleMsg
 from energy_planner_msgs.msg import ScheduledTask as ScheduledTaskMsg
 from rcl_interfaces.msg import ParameterDescriptor
-from rclpy.action import ActionClient
 from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.node import Node
 from trajectory_msgs.msg import JointTrajectory
@@ -45,6 +44,7 @@ from trajectory_msgs.msg import JointTrajectory
 from energy_planner.cell import Cell, ObjectArrival, load_cell
 from energy_planner.errors import EnergyPlannerError, InvalidRequestError
 from energy_planner.nodes import conversions, qos, runtime
+from energy_planner.nodes.action_client import ActionClient
 from energy_planner.nodes.cost_model import Canceled, WorkerPool, _wait
 from energy_planner.scheduling.build import SolveFailed
 from energy_planner.scheduling.cell_journal import CellJournal, default_journal_path
