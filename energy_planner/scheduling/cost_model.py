@@ -107,7 +107,7 @@ class CostModel:
     def __post_init__(self):
         times = np.array([s.time_s for s in self.samples], dtype=float)
         residuals = np.array([s.cost for s in self.samples], dtype=float) - \
-            self.form.basis(times) @ self.coefficients if len(times) else np.zeros(0)
+            self.form.basis(times) @ self.coefficients
         object.__setattr__(self, '_residual', MonotoneCubic(times, residuals))
 
     def __call__(self, t):
@@ -165,9 +165,10 @@ def fit(form: ModelForm, samples, *, value_weight: float = DEFAULT_VALUE_WEIGHT)
 
 
 class MonotoneCubic:
-    """The piecewise cubic Hermite interpolant of Fritsch and Carlson through (x_i, y_i):
-    at each interior x_i the slope is the weighted harmonic mean of the neighbouring
-    secants (zero where they differ in sign or one is zero), at the ends the end secant,
+    """The monotone piecewise cubic Hermite interpolant of Fritsch and Carlson through
+    (x_i, y_i), with Brodlie's slopes (those of PCHIP): at each interior x_i the weighted
+    harmonic mean of the neighbouring secants (zero where they differ in sign or one is
+    zero), at most three times either, and at the ends the end secant,
     so that y moves monotonically between neighbours wherever the data do. Constant
     beyond the ends (their values); zero without points. Points closer than 10⁻⁹ s to an
     earlier one are left out (equal times would leave the cubic undefined)."""
