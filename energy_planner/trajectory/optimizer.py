@@ -59,11 +59,22 @@ REFINEMENT_POINTS = 6
 # Standard deviation of the displacement of interior control points in further starts.
 START_SPREAD_RAD = 0.5
 # Rows whose ratio exceeds 1 − this at the start of a solve enter the working set: torque
-# and position rows near their limit, and every velocity and acceleration hull row (the
-# optimum pushes many of them to their limits, far from where the initial guess has them;
-# leaving them out costs more solver restarts than their rows cost iterations).
+# and position rows near their limit, and the velocity and acceleration hull rows (the
+# optimum pushes many of them to their limits, far from where the initial guess has
+# them). For effort, every such row on the side of zero its control point is on
+# (ratio > −1) enters; the opposite side's rows, half of them, stay out until a run
+# brings them near: a new run costs effort little, because its preconditioner (the
+# Gauss–Newton Hessian) is nearly the whole curvature. For energy loss, where it is only
+# the resistive part and a new run must learn the rest again, every one enters (P6:
+# 4.8 s with all of them, 5.5 s without the opposite sides; P5, effort: 3.9 s and 1.5 s).
 WORKING_MARGIN = 0.3
-WORKING_MARGIN_HULL = np.inf
+WORKING_MARGIN_HULL = {Objective.EFFORT: 1.0}
+# A run ends at an evaluation where a velocity or acceleration hull row outside the
+# working set exceeds its limit by more than this (ratio − 1): the rows near their limit
+# there join, and the next run starts from the run's last evaluation before it. SLSQP's
+# first steps without the opposite sides' rows overshoot them far, and a run would
+# otherwise converge out there first.
+ESCAPE_RATIO = 1.0
 # After a run, the rows within this of their limit join the working set.
 GROWTH_MARGIN = 0.03
 # A point counts as feasible when no row is violated by more than this.
@@ -125,6 +136,15 @@ class Progress:
 
 class _NonFinite(Exception):
     """An SLSQP iterate with a NaN or an inf: nothing follows from it."""
+
+
+class _Escaped(Exception):
+    """An evaluation beyond ESCAPE_RATIO on a velocity or acceleration hull row outside
+    the working set."""
+
+    def __init__(self, x: np.ndarray):
+        super().__init__()
+        self.x = x
 
 
 class Canceled(Exception):
@@ -624,20 +644,25 @@ class TrajectoryOptimizer:
         self._cache_x = None
         return grew
 
-    def _working_mask(self) -> np.ndarray:
-        """Boolean mask of the working set over all inequality rows."""
-        masks = []
+    def _working_mask(self) -> tuple[np.ndarray, np.ndarray]:
+        """Boolean masks over all inequality rows: (the working set, the velocity and
+        acceleration hull rows)."""
+        working, hulls = [], []
         for s, points in enumerate(self.points):
             n_torque = 2 * len(points.torque) * self.robot.dof
+            n_hull, n_collision = len(self._hull_rows[s]), self._n_collision_rows(s)
             torque = np.zeros(n_torque, bool)
             torque[self._working_torque[s]] = True
-            hull = np.zeros(len(self._hull_rows[s]), bool)
+            hull = np.zeros(n_hull, bool)
             hull[self._working_hull[s]] = True
-            clearance = np.zeros(self._n_collision_rows(s), bool)
+            clearance = np.zeros(n_collision, bool)
             clearance[self._working_collision[s]] = True
-            masks += [torque, hull, clearance]
-        masks.append(np.ones(len(self.b_in), bool))
-        return np.concatenate(masks)
+            working += [torque, hull, clearance]
+            hulls += [np.zeros(n_torque, bool), self._hull_power[self._hull_rows[s]] > 0,
+                      np.zeros(n_collision, bool)]
+        working.append(np.ones(len(self.b_in), bool))
+        hulls.append(np.zeros(len(self.b_in), bool))
+        return np.concatenate(working), np.concatenate(hulls)
 
     def max_violation(self, x: np.ndarray) -> float:
         """Largest violation over every inequality row (not only the working set) and the
@@ -691,11 +716,15 @@ class TrajectoryOptimizer:
               counter=None) -> tuple[np.ndarray | None, str]:
         """SLSQP from x0 until convergence or ``deadline`` (time.monotonic()).
 
-        The working set starts with the rows within WORKING_MARGIN of their limit at x0;
-        whenever a solve ends with a row outside the set violated, those near their limit
-        join and the solve resumes from there; from the best feasible point (or the run's
-        own start, where the clearances held) instead when the run ended with a pair more
-        than COLLISION_RESTART_M inside the collision margin.
+        The working set starts with the rows within WORKING_MARGIN (the velocity and
+        acceleration hull rows: WORKING_MARGIN_HULL) of their limit at x0. A run that
+        reaches a point more than ESCAPE_RATIO beyond one of those outside the set stops
+        there; the rows near their limit at that point join, and the next run starts
+        from the run's last evaluation before it. Whenever a run ends with a row outside
+        the set violated, those near their limit join and the solve resumes from there;
+        from the best feasible point (or the run's own start, where the clearances held)
+        instead when the run ended with a pair more than COLLISION_RESTART_M inside the
+        collision margin.
 
         Returns the cheapest point seen (at any evaluation, x0 included) that satisfies
         every row; where none does, the cheapest within NEAR_FEASIBLE_TOLERANCE (None if
@@ -703,7 +732,9 @@ class TrajectoryOptimizer:
         """
         lower, upper = self.layout.bounds()
         x = np.clip(x0, lower, upper)
-        self.set_working_set(x, WORKING_MARGIN, WORKING_MARGIN_HULL, COLLISION_WORKING_BAND_M)
+        self.set_working_set(x, WORKING_MARGIN,
+                             WORKING_MARGIN_HULL.get(self.problem.objective, np.inf),
+                             COLLISION_WORKING_BAND_M)
         reason = 'not started'
         # A feasible start (e.g. a time-scaled neighbouring solution) is a result in
         # itself: a solve that runs out of time in infeasible iterates returns it.
@@ -711,12 +742,16 @@ class TrajectoryOptimizer:
         best.offer(self, x)
         while True:
             start = x
-            candidate, reason = self._solve_working_set(x, deadline, feedback, cancel,
-                                                        counter if counter is not None else [0],
-                                                        best)
+            candidate, reason, escaped = self._solve_working_set(
+                x, deadline, feedback, cancel, counter if counter is not None else [0], best)
             if candidate is not None:
                 best.offer(self, candidate)
                 x = candidate
+            if escaped is not None:
+                # Every escape brings in the row that escaped: at most one per row.
+                self.set_working_set(escaped, GROWTH_MARGIN,
+                                     collision_band_m=COLLISION_GROWTH_BAND_M)
+                continue
             if candidate is None or reason in ('canceled', 'time budget reached') or \
                     not self.set_working_set(x, GROWTH_MARGIN,
                                              collision_band_m=COLLISION_GROWTH_BAND_M):
@@ -737,7 +772,11 @@ class TrajectoryOptimizer:
         solver's initial quasi-Newton model (the identity) is already close to the
         curvature of the problem. Box bounds would not survive the change of variables;
         those of positions and derivatives are implied by the hull rows, and the
-        bounds on free durations become rows of their own."""
+        bounds on free durations become rows of their own.
+
+        Returns (x, why it stopped, the evaluated point beyond ESCAPE_RATIO on a
+        velocity or acceleration hull row outside the set, or None); after an escape, x
+        is the last evaluation before it (x₀ if there was none)."""
         layout = self.layout
         scale = max(abs(self.evaluate(x0).cost), 1e-9)
         transform = np.eye(len(x0))     # a linear objective has no curvature to match
@@ -754,7 +793,8 @@ class TrajectoryOptimizer:
                 # Not positive definite in floating point (far from any solution, e.g. a
                 # warm start with extreme durations): solve without preconditioning.
                 log.debug('Gauss-Newton Hessian not positive definite; unpreconditioned')
-        mask = self._working_mask()
+        mask, hull = self._working_mask()
+        outside = hull & ~mask
         durations = [i for i in layout.duration if i is not None]
         bound_rows = np.vstack([-transform[durations], transform[durations]])
         bound_offsets = np.concatenate([MIN_SECTOR_DURATION_S - x0[durations],
@@ -778,11 +818,15 @@ class TrajectoryOptimizer:
                 ev = self.evaluate(x)
                 counter[0] += 1
                 best.offer(self, x)
-            if np.isfinite(ev.cost):
-                last['x'] = x
+                escaped = outside.any() and \
+                    np.any(self._row_ratios(ev.inequality, x)[outside] > ESCAPE_RATIO)
             if feedback is not None:
                 feedback(Progress(counter[0], ev.cost, self.max_violation(x),
                                   time.monotonic() - started, x.copy()))
+            if escaped:
+                raise _Escaped(x)
+            if np.isfinite(ev.cost):
+                last['x'] = x
             if grad.size:
                 grad[:] = transform.T @ ev.gradient / scale
             return ev.cost / scale
@@ -810,21 +854,23 @@ class TrajectoryOptimizer:
         opt.set_xtol_rel(XTOL_REL)
         remaining = deadline - time.monotonic()
         if remaining <= 0:
-            return None, 'time budget reached'
+            return None, 'time budget reached', None
         opt.set_maxtime(remaining)
         try:
             x = to_x(opt.optimize(np.zeros(layout.size)))
             if not np.all(np.isfinite(x)):
                 raise _NonFinite()
-            return x, _RESULT_NAMES.get(opt.last_optimize_result(), 'stopped')
+            return x, _RESULT_NAMES.get(opt.last_optimize_result(), 'stopped'), None
         except nlopt.RoundoffLimited:
-            return last['x'], 'roundoff-limited'
+            return last['x'], 'roundoff-limited', None
         except Canceled:
-            return last['x'], 'canceled'
+            return last['x'], 'canceled', None
+        except _Escaped as escape:
+            return (x0 if last['x'] is None else last['x']), 'escaped the working set', escape.x
         except _NonFinite:
-            return last['x'], 'solver failure (an iterate with a NaN or an inf)'
+            return last['x'], 'solver failure (an iterate with a NaN or an inf)', None
         except Exception as error:   # NLopt's failure types do not share a base class
-            return last['x'], f'solver failure ({type(error).__name__}: {error})'
+            return last['x'], f'solver failure ({type(error).__name__}: {error})', None
 
 
 _RESULT_NAMES = {

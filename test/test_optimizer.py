@@ -1,0 +1,127 @@
+"""What ``optimizer.plan`` returns, checked from the outside.
+
+Every successful plan is re-checked here independently of the optimizer and of
+``evaluate``: velocities and accelerations by finite differences of the sampled positions,
+torques by Pinocchio's RNEA at those samples, the waypoints by sampling at their times.
+The tolerances are the product's (limit ratios ≤ 1 + 1e-3) plus the finite differences'
+own error (central differences at 1 ms: O(1e-6) of the values here).
+"""
+import dataclasses
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from energy_planner.robot import Payload
+from energy_planner.trajectory import optimizer
+from energy_planner.trajectory.objective import Objective
+from energy_planner.trajectory.optimizer import TrajectoryOptimizer, plan
+from energy_planner.trajectory.problem import (Duration, SolverOptions, TrajectoryProblem,
+                                               Waypoint)
+from energy_planner.trajectory.result import Status
+
+A = np.array([0.0, -1.8, 1.6, -1.4, -1.57, 0.0])
+B = np.array([1.4, -1.1, 0.9, -1.3, -1.57, 0.8])
+W = np.array([0.7, -1.9, 1.9, -1.6, -1.57, 0.4])
+OPTIONS = SolverOptions(check_collisions=False)
+PAYLOAD = Payload(8.0, [0.0, 0.0, 0.05], np.diag([0.02] * 3))
+STEP_S = 1e-3
+TOLERANCE = 1e-3 + 1e-5
+
+
+def problem(robot, objective, duration, via=False):
+    waypoints = [Waypoint(A, velocity=0.0, acceleration=0.0)]
+    if via:
+        robot = robot.with_payload(PAYLOAD)
+        waypoints.append(Waypoint(W, velocity=None, acceleration=None))
+    waypoints.append(Waypoint(B, velocity=0.0, acceleration=0.0))
+    return TrajectoryProblem(robot, tuple(waypoints), objective, duration, OPTIONS)
+
+
+CASES = {
+    'effort, 2 s': (Objective.EFFORT, Duration.given(2.0), False),
+    'energy loss, 2 s': (Objective.ENERGY_LOSS, Duration.given(2.0), False),
+    'energy loss, free time': (Objective.ENERGY_LOSS, Duration.free(), False),
+    'effort through a free-velocity via point with payload, 4 s':
+        (Objective.EFFORT, Duration.given(4.0), True),
+}
+
+
+@pytest.fixture(scope='module', params=list(CASES), ids=list(CASES))
+def planned(request, ur10):
+    p = problem(ur10, *CASES[request.param])
+    return p, plan(p)
+
+
+def test_a_plan_succeeds_and_holds_every_limit_by_finite_differences_and_rnea(planned):
+    p, result = planned
+    assert result.status is Status.SUCCESS, result.message
+    robot, limits = p.robot, p.robot.limits
+    t = np.arange(0.0, result.trajectory.duration, STEP_S)
+    q = result.trajectory.sample(t).q
+    qd = np.gradient(q, STEP_S, axis=0)
+    qdd = np.gradient(qd, STEP_S, axis=0)
+    assert np.all(q >= limits.position_min - 1e-9) and np.all(q <= limits.position_max + 1e-9)
+    assert np.all(np.abs(qd) <= limits.velocity * (1 + TOLERANCE))
+    # np.gradient's one-sided ends and the sector joints (jerk jumps) keep O(h) errors in
+    # the second difference: the interior samples away from them carry the check.
+    inner = qdd[2:-2]
+    assert np.all(np.abs(inner) <= limits.acceleration * (1 + TOLERANCE) + 0.05)
+    data = robot.model.createData()
+    tau = np.array([pin.rnea(robot.model, data, *state) for state in zip(q, qd, qdd)])
+    assert np.all(np.abs(tau[2:-2]) <= limits.torque * (1 + TOLERANCE) + 0.5)
+
+
+def test_a_plan_passes_its_waypoints(planned):
+    p, result = planned
+    trajectory = result.trajectory
+    at = trajectory.sample(trajectory.waypoint_times)
+    for k, waypoint in enumerate(p.waypoints):
+        np.testing.assert_allclose(at.q[k], waypoint.position, atol=1e-6)
+        if waypoint.velocity is not None:
+            np.testing.assert_allclose(at.qd[k], waypoint.velocity, atol=1e-6)
+        if waypoint.acceleration is not None:
+            np.testing.assert_allclose(at.qdd[k], waypoint.acceleration, atol=1e-6)
+
+
+def test_a_plan_is_no_dearer_than_its_initial_guess(planned):
+    p, result = planned
+    x0 = p.layout.initial_guess()
+    optimizer_ = TrajectoryOptimizer(p)
+    if optimizer_.max_violation(x0) <= optimizer.FEASIBILITY_TOLERANCE:
+        assert optimizer_.evaluate(result.decision).cost <= optimizer_.evaluate(x0).cost
+
+
+@pytest.mark.parametrize('duration, via', [(2.0, False), (4.0, True)],
+                         ids=['effort, 2 s', 'effort through a via point, 4 s'])
+def test_the_lean_working_set_reaches_the_optimum_with_every_row(ur10, monkeypatch, duration,
+                                                                 via):
+    """For effort the opposite sides' hull rows start outside the working set and join
+    when a run escapes past them; the solve must end where it ends with every row."""
+    p = problem(ur10, Objective.EFFORT, Duration.given(duration), via)
+    escapes = []
+    solve_working_set = TrajectoryOptimizer._solve_working_set
+
+    def spy(self, *args):
+        x, reason, escaped = solve_working_set(self, *args)
+        escapes.append(escaped is not None)
+        return x, reason, escaped
+
+    monkeypatch.setattr(TrajectoryOptimizer, '_solve_working_set', spy)
+    lean = plan(p)
+    assert any(escapes), 'no run escaped: the test does not exercise the mechanism'
+    monkeypatch.setattr(optimizer, 'WORKING_MARGIN_HULL', {})
+    escapes.clear()
+    full = plan(p)
+    assert not any(escapes)
+    assert lean.status is Status.SUCCESS and full.status is Status.SUCCESS
+    assert lean.cost == pytest.approx(full.cost, rel=1e-4)
+
+
+def test_torque_limits_no_trajectory_can_hold_are_never_a_success(ur10):
+    weak = dataclasses.replace(ur10, limits=dataclasses.replace(
+        ur10.limits, torque=ur10.limits.torque * 0.05))
+    result = plan(problem(weak, Objective.EFFORT, Duration.given(2.0)))
+    # Gravity alone needs more torque than that: no point is feasible, so none comes back.
+    assert result.status in (Status.INFEASIBLE, Status.NOT_CONVERGED)
+    assert result.trajectory is None and not result.success
