@@ -44,6 +44,7 @@ from energy_planner.problem_file import ProblemSpec, load_problem_file
 from energy_planner.trajectory import energy
 from energy_planner.trajectory.comparison import compare
 from energy_planner.trajectory.dynamics import inverse_dynamics
+from energy_planner.trajectory.evaluate import uniform_grid
 from energy_planner.trajectory.objective import Objective
 from energy_planner.trajectory.optimizer import LIMIT_TOLERANCE, TrajectoryOptimizer, plan
 from energy_planner.trajectory.problem import Duration, SolverOptions
@@ -69,6 +70,8 @@ GRADIENT_PROBLEMS = ('P1', 'P5')
 FD_STEP = 1e-6                       # relative to max(1, |x_i|)
 
 BOUNDARY_TOLERANCE = 1e-6
+# A joint is "at a limit" at a sample where |q̇| or |q̈| reaches this share of its limit.
+AT_LIMIT_SHARE = 0.99
 CONVERGENCE_TOLERANCE = 0.01
 RUCKIG_TARGETS = (('P1', 0.66), ('P3', 0.80), ('P5', 0.40))
 SPEED_TARGETS_S = (('P1', 0.050), ('P2', 0.100), ('P5', 0.400))
@@ -108,7 +111,7 @@ def _record(result) -> dict:
                            f'{result}',
                 'cost': math.nan, 'duration_s': math.nan, 'waypoint_times_s': None,
                 'solve_time_s': math.nan, 'iterations': None, 'termination': 'exception',
-                'limits': None, 'boundary_error': math.nan}
+                'limits': None, 'boundary_error': math.nan, 'at_limits': math.nan}
     limits = None
     if result.limits is not None:
         limits = {name: float(getattr(result.limits, name))
@@ -122,7 +125,18 @@ def _record(result) -> dict:
             [float(t) for t in trajectory.waypoint_times],
             'solve_time_s': float(result.solve_time_s), 'iterations': int(result.iterations),
             'termination': result.termination, 'limits': limits,
-            'boundary_error': float(result.boundary_error)}
+            'boundary_error': float(result.boundary_error),
+            'at_limits': math.nan if trajectory is None else _share_at_limits(result)}
+
+
+def _share_at_limits(result) -> float:
+    """The share of the joint-time (samples × joints on the referee grid) at which a plan
+    has a joint at AT_LIMIT_SHARE of its velocity or acceleration limit."""
+    sampled = result.trajectory.sample(uniform_grid(result.trajectory.duration))
+    limits = result.robot.limits
+    at = (np.abs(sampled.qd) >= AT_LIMIT_SHARE * limits.velocity) | \
+        (np.abs(sampled.qdd) >= AT_LIMIT_SHARE * limits.acceleration)
+    return float(at.mean())
 
 
 def _baseline(problem, result) -> dict:
@@ -609,23 +623,31 @@ def markdown(data: dict) -> str:
                           'cost @ 1.05·T*', 'vs free', 'neither lower'), rows), '']
 
     c = data['convergence']
+    default = data['problems_by_id'][c['id']]
     out += ['### Convergence', '',
             common.table(('problem', 'k / quadrature points', 'status', 'cost', 'solve [ms]',
-                          'iterations'),
+                          'iterations', 'joint-time at a q̇ or q̈ limit'),
                          [(c['id'], f'{c["default_options"]["interior_control_points"]} / '
                                     f'{c["default_options"]["quadrature_points"]} (default)',
-                           data['problems_by_id'][c['id']]['status'],
-                           common.fmt(c['default_cost'], 6),
-                           common.ms(data['problems_by_id'][c['id']]['solve_time_s']['median']),
-                           common.fmt(data['problems_by_id'][c['id']]['iterations'])),
+                           default['status'], common.fmt(c['default_cost'], 6),
+                           common.ms(default['solve_time_s']['median']),
+                           common.fmt(default['iterations']),
+                           f'{default["at_limits"]:.0%}'),
                           (c['id'], f'{c["fine_options"]["interior_control_points"]} / '
                                     f'{c["fine_options"]["quadrature_points"]} (budget '
                                     f'{c["fine_options"]["time_budget_s"]:g} s)',
                            c['status'], common.fmt(c['fine_cost'], 6),
-                           common.ms(c['solve_time_s']), common.fmt(c['iterations']))]),
+                           common.ms(c['solve_time_s']), common.fmt(c['iterations']),
+                           f'{c["at_limits"]:.0%}')]),
             '', f'Relative difference default vs fine: '
                 f'{c["rel_diff"]:+.3%}.' if math.isfinite(c['rel_diff']) else
-            'Relative difference: not available (a solve failed).', '']
+            'Relative difference: not available (a solve failed).', '',
+            f'The last column is the share of samples × joints (referee grid) with |q̇| or '
+            f'|q̈| at ≥ {AT_LIMIT_SHARE:.0%} of its limit. Where it grows with k, the optimum '
+            'rides its limits and switches between them (bang-bang); a cubic B-spline (q̈ '
+            'continuous, piecewise linear) spends a knot span on every switch, so the cost '
+            'falls with every refinement (the control-point study below) instead of '
+            'settling.', '']
 
     out += ['### Gradient speed', '',
             'One analytic gradient (`TrajectoryOptimizer.evaluate`, which also returns every '
