@@ -360,3 +360,41 @@ def test_a_local_free_time_minimum_is_continued_from_a_cheaper_sample(ur10):
     assert second.duration_s > 1.2                    # and then from the cheaper sample
     assert model.samples[1].time_s == pytest.approx(t_true)
     assert model.samples[3].time_s == pytest.approx(3.0 * t_true)
+
+
+def test_a_shared_bus_t1_above_the_per_joint_optimum_is_solved_again_from_it(ur10):
+    """On the shared bus every trajectory costs at most its per-joint energy loss: a T1
+    dearer than the per-joint optimum at T1 (here 50% dearer, continued from the
+    time-optimal solve) is on a dearer branch and is solved again from that optimum."""
+    t1 = 1.0 + build.T1_MARGIN
+
+    class DearFromTheFastest(CurveSolver):
+        def at_duration(self, problem, t, warm):
+            self.calls.append(('objective', problem.objective))
+            solve = super().at_duration(problem, t, warm)
+            if warm.warm_start == 'fastest' and \
+                    problem.objective is Objective.ENERGY_LOSS_SHARED_BUS:
+                return dataclasses.replace(solve, cost=1.5 * solve.cost)
+            return solve
+
+    problem = TrajectoryProblem(ur10, (Waypoint(A), Waypoint(B)),
+                                Objective.ENERGY_LOSS_SHARED_BUS, options=SMALL)
+    solver = DearFromTheFastest()
+    model = build_cost_model(problem, solver)
+    assert solver.calls[1:7] == [
+        ('objective', Objective.ENERGY_LOSS_SHARED_BUS), ('at_duration', t1, 'fastest'),
+        ('objective', Objective.ENERGY_LOSS), ('at_duration', t1, 'fastest'),
+        ('objective', Objective.ENERGY_LOSS_SHARED_BUS), ('at_duration', t1, f'at {t1:.3f}')]
+    assert model.samples[0].cost == pytest.approx(solver.cost(t1))
+
+
+@pytest.mark.parametrize('objective, solves', [(Objective.ENERGY_LOSS_SHARED_BUS, 2),
+                                                (Objective.ENERGY_LOSS, 1)])
+def test_a_t1_within_the_bound_is_kept(ur10, objective, solves):
+    problem = TrajectoryProblem(ur10, (Waypoint(A), Waypoint(B)), objective, options=SMALL)
+    solver = CurveSolver()
+    build_cost_model(problem, solver)
+    t1 = 1.0 + build.T1_MARGIN
+    assert solver.calls[1] == ('at_duration', t1, 'fastest')
+    assert [c for c in solver.calls if c[0] == 'at_duration' and c[1] == t1] == \
+        [('at_duration', t1, 'fastest')] * solves

@@ -163,7 +163,8 @@ def _wait(future, timeout_s, cancel):
 
 
 class RosSolver:
-    """``scheduling.build.TaskSolver`` over the workers' PlanTrajectory actions."""
+    """``scheduling.build.TaskSolver`` over the workers' PlanTrajectory actions: each
+    request is the task's message with the call's objective and duration."""
 
     def __init__(self, pool: WorkerPool, problem_msg, cancel):
         self.pool = pool
@@ -192,12 +193,12 @@ class RosSolver:
                            'minimum time (T1)')
 
     def free_time(self, problem, warm=None):
-        return self._solve(self._request(self.problem_msg.objective,
+        return self._solve(self._request(conversions.OBJECTIVE_CODES[problem.objective],
                                          ProblemMsg.DURATION_FREE, warm=warm),
                            'free time (T2)')
 
     def at_duration(self, problem, duration_s, warm):
-        return self._solve(self._request(self.problem_msg.objective,
+        return self._solve(self._request(conversions.OBJECTIVE_CODES[problem.objective],
                                          ProblemMsg.DURATION_GIVEN, duration_s, warm),
                            f'duration {duration_s:.4g} s')
 

@@ -17,7 +17,9 @@ time-optimal motion, T₂ from T₁, T₃ from T₂, T₄ from T₃; each also t
 initial guess and keeps the better), so that the samples lie on one smooth branch of C*(T)
 rather than on whichever local minimum a cold start finds (the jagged curve of thesis
 Fig. 4.4). If T₃ or T₄ turns out cheaper than T₂, the free-time solve had stopped in a
-local minimum: it is continued from the cheaper sample and T₃, T₄ are placed anew.
+local minimum: it is continued from the cheaper sample and T₃, T₄ are placed anew. On
+the shared DC bus, a T₁ dearer than the per-joint energy-loss optimum at T₁ (an upper
+bound of its cost) is solved again from that optimum.
 
 Then one more solve at the midpoint of every gap between neighbouring samples wider than
 INTERMEDIATE_GAP (the widest ``intermediate_samples``, default all three), continued from
@@ -141,6 +143,8 @@ def build_cost_model(problem: TrajectoryProblem, solver: TaskSolver, *,
         raise InfeasibleError('t_max_s', f'{t_max_s:.4g} s does not exceed T1 = {t1_s:.4g} s, '
                                          f'just above the minimum execution time')
     t1 = solver.at_duration(problem, t1_s, fastest)
+    if problem.objective is Objective.ENERGY_LOSS_SHARED_BUS:
+        t1 = _within_the_per_joint_bound(problem, solver, t1, fastest)
     report(1, t1)
     t2 = _least_energy(problem, solver, t1, solver.free_time(problem, t1))
     report(2, t2)
@@ -168,6 +172,29 @@ def build_cost_model(problem: TrajectoryProblem, solver: TaskSolver, *,
     solves = _without_spikes(problem, solver, [t1, t2, t3, t4, *between])
     samples = [CostSample(s.duration_s, s.cost, s.slope) for s in solves]
     return fit(form, samples, value_weight=value_weight)
+
+
+def _within_the_per_joint_bound(problem, solver, t1: Solve, fastest: Solve) -> Solve:
+    """The shared-DC-bus T₁ sample held to its upper bound, the per-joint energy-loss
+    optimum at T₁ (continued from the time-optimal solve like T₁ itself).
+
+    max(Σ_j P_j, 0) ≤ Σ_j max(P_j, 0): on the shared bus every trajectory costs at most
+    its per-joint energy loss, so a T₁ dearer than the per-joint optimum lies on a
+    dearer branch, and so would every sample continued from it. It is solved again from
+    the per-joint solve, and the cheaper of the two stays. (A demo run's shared-bus
+    model from the place pose lay at 280 J where the per-joint model had 178 J, its
+    solves ending at their budget on a loaded machine.) Where the per-joint solve fails,
+    T₁ stays as it is."""
+    per_joint = dataclasses.replace(problem, objective=Objective.ENERGY_LOSS)
+    try:
+        bound = solver.at_duration(per_joint, t1.duration_s, fastest)
+        if t1.cost <= bound.cost:
+            return t1
+        again = solver.at_duration(problem, t1.duration_s, bound)
+    except SolveFailed as error:
+        log.warning('cost model: T1 stays unchecked against the per-joint bound: %s', error)
+        return t1
+    return again if again.cost < t1.cost else t1
 
 
 def _without_spikes(problem, solver, solves: list[Solve]) -> list[Solve]:
