@@ -76,13 +76,13 @@ def test_a_plan_whose_iteration_outlasts_its_budget_is_stopped_in_time(pool, ur1
 
 
 def test_a_stopped_plan_ends_at_its_best_reported_point_checked(pool, ur10):
-    """Its first evaluation (the initial guess, feasible) comes after about 1 s, the
-    next one after the first iteration, about 10 s later (in process the plan answered
-    after 11.9 s), beyond the hard stop. (With a budget that ends before the first
-    evaluation does, NLopt stops after it and the child answers in time.)"""
-    budget = 3.0
+    """Its first evaluation (the initial guess, feasible at 6 s) comes after about 0.1 s,
+    the next one after the first iteration, about 2.5 s later (measured in process),
+    beyond the hard stop at 1 s. (With a budget that ends before the first evaluation
+    does, NLopt stops after it and the child answers in time.)"""
+    budget = 0.5
     problem = TrajectoryProblem(ur10, (rest(A), rest(B)), Objective.EFFORT,
-                                Duration.given(4.0),
+                                Duration.given(6.0),
                                 SolverOptions(interior_control_points=64,
                                               quadrature_points=200, time_budget_s=budget))
     started = time.monotonic()
