@@ -644,7 +644,7 @@ class TrajectoryOptimizer:
         self._cache_x = None
         return grew
 
-    def _working_mask(self) -> tuple[np.ndarray, np.ndarray]:
+    def _row_masks(self) -> tuple[np.ndarray, np.ndarray]:
         """Boolean masks over all inequality rows: (the working set, the velocity and
         acceleration hull rows)."""
         working, hulls = [], []
@@ -793,7 +793,7 @@ class TrajectoryOptimizer:
                 # Not positive definite in floating point (far from any solution, e.g. a
                 # warm start with extreme durations): solve without preconditioning.
                 log.debug('Gauss-Newton Hessian not positive definite; unpreconditioned')
-        mask, hull = self._working_mask()
+        mask, hull = self._row_masks()
         outside = hull & ~mask
         durations = [i for i in layout.duration if i is not None]
         bound_rows = np.vstack([-transform[durations], transform[durations]])
