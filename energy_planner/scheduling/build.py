@@ -190,6 +190,9 @@ def _within_the_per_joint_bound(problem, solver, t1: Solve, fastest: Solve) -> S
         bound = solver.at_duration(per_joint, t1.duration_s, fastest)
         if t1.cost <= bound.cost:
             return t1
+        log.info('cost model: T1 = %.4g s costs %.6g on the shared bus, more than the '
+                 'per-joint optimum %.6g there: solved again from it', t1.duration_s,
+                 t1.cost, bound.cost)
         again = solver.at_duration(problem, t1.duration_s, bound)
     except SolveFailed as error:
         log.warning('cost model: T1 stays unchecked against the per-joint bound: %s', error)
