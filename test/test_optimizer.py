@@ -87,9 +87,10 @@ def test_a_plan_passes_its_waypoints(planned):
 def test_a_plan_is_no_dearer_than_its_initial_guess(planned):
     p, result = planned
     x0 = p.layout.initial_guess()
-    optimizer_ = TrajectoryOptimizer(p)
-    if optimizer_.max_violation(x0) <= optimizer.FEASIBILITY_TOLERANCE:
-        assert optimizer_.evaluate(result.decision).cost <= optimizer_.evaluate(x0).cost
+    rows = TrajectoryOptimizer(p)
+    # Every case here starts feasible, so the solve may only improve on its start.
+    assert rows.max_violation(x0) <= optimizer.FEASIBILITY_TOLERANCE
+    assert rows.evaluate(result.decision).cost <= rows.evaluate(x0).cost
 
 
 @pytest.mark.parametrize('duration, via', [(2.0, False), (4.0, True)],
