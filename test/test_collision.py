@@ -5,7 +5,9 @@ that keep the margin, the two-robot check, and errors naming the field.
 Tolerances. Capsule–capsule and capsule–box distances are exact to round-off, so their
 Jacobians are compared with central differences (h = 1e-6 rad, truncation O(h²) ≈ 1e-12,
 round-off ≈ 1e-16/1e-6) at 1e-6 m/rad absolute; coal's GJK on a cylinder's curved
-surface converges to about 1e-5 m in the witness points, so cylinder pairs get 2e-4.
+surface converges to about 1e-5 m in the witness points, so cylinder pairs get 2e-4
+(and their distances, computed pair by pair or all at once, agree to 1e-6 m inside the
+cylinder, where EPA gives the depth).
 Configurations where a pair's segments intersect (capsules more than a radius deep into
 each other) have no unique normal and are skipped.
 """
@@ -23,7 +25,8 @@ from energy_planner.cell_file import load_cell
 from energy_planner.errors import ConfigError, InvalidRequestError
 from energy_planner.geometry import (Capsule, collision_model_from_config,
                                      obstacles_from_config)
-from energy_planner.trajectory.collision import CollisionGeometry, min_distance_between
+from energy_planner.trajectory.collision import (CollisionGeometry, IncrementalDistances,
+                                                 min_distance_between)
 from energy_planner.trajectory import optimizer as optimizer_module
 from energy_planner.trajectory.objective import Objective
 from energy_planner.trajectory.optimizer import (CLEARANCE_TOLERANCE_M, COLLISION_ROW_SCALE_M,
@@ -123,7 +126,10 @@ def clearance_problem(robot, margin=0.1, duration=1.5):
                              Duration.given(duration), options, obstacles=OBSTACLES[:1])
 
 
-def test_clearance_rows_jacobian_matches_central_differences(ur10):
+def test_clearance_rows_jacobian_matches_central_differences(ur10, monkeypatch):
+    # Every distance exact (beyond the band the rows take lower bounds, whose differences
+    # are no derivative).
+    monkeypatch.setattr(optimizer_module, 'COLLISION_EXACT_BAND_M', np.inf)
     problem = clearance_problem(ur10)
     optimizer = TrajectoryOptimizer(problem)
     rng = np.random.default_rng(2)
@@ -138,6 +144,41 @@ def test_clearance_rows_jacobian_matches_central_differences(ur10):
                          optimizer.evaluate(x - e).inequality) / (2 * STEP)
     scale = np.maximum(np.abs(numeric).max(axis=1, keepdims=True), 1.0)
     np.testing.assert_allclose(ev.inequality_jacobian / scale, numeric / scale, atol=1e-5)
+
+
+def test_incremental_distances_are_exact_below_the_threshold_and_lower_bounds_above(ur10):
+    """Along a random walk of the samples' configurations, with steps from 1e-4 to 0.3 rad,
+    every entry is at most its exact distance, equal to it wherever that is below the
+    threshold, and after the small steps most entries are not computed again."""
+    geometry = CollisionGeometry(moved(ur10), OBSTACLES)
+    rng = np.random.default_rng(5)
+    n = 40
+    sample = np.repeat(np.arange(n), geometry.n_pairs)
+    pair = np.tile(np.arange(geometry.n_pairs), n)
+    threshold = 0.15
+    distances = IncrementalDistances(geometry, sample, pair, threshold)
+    computed = []
+    original = geometry.pair_distances
+
+    def counting(q, rows_sample, rows_pair):
+        computed.append(len(rows_sample))
+        return original(q, rows_sample, rows_pair)
+
+    geometry.pair_distances = counting
+    q = rng.uniform(-2.0, 2.0, (n, 6))
+    near = 0
+    for step in [0.3, 1e-4, 0.1, 1e-3, 1e-4, 0.03, 1e-4, 1e-4]:
+        q = q + step * rng.standard_normal(q.shape)
+        d = distances(q)
+        exact = geometry.distance_values(q)[sample, pair]
+        # Up to coal's GJK and EPA on the cylinder (module docstring): 1e-6 m.
+        assert np.all(d <= exact + 1e-6)
+        below = exact < threshold
+        np.testing.assert_allclose(d[below], exact[below], rtol=0, atol=1e-6)
+        near += below.sum()
+    assert near > 0
+    assert computed[0] == len(sample)
+    assert max(computed[i] for i in (1, 4, 6, 7)) < len(sample) / 2
 
 
 def test_samples_are_dense_enough_for_the_velocity_limits(ur10):

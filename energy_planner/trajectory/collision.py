@@ -36,6 +36,11 @@ p is sampled at every stride_p = ⌊v_max / v_p⌋-th of those samples (v_p stri
 still). The dense check of a plan then verifies the full margin on a grid four times as
 fine as the same bound at the plan's own joint speeds (``point_speed``; the convex hull of
 its velocity control points bounds them).
+
+The same bound, integrated along the straight path from q̂ to q, bounds a change of
+configuration: |d_p(q) − d_p(q̂)| ≤ Σ_k ρ_pk |q_k − q̂_k|. Along an optimization
+(``IncrementalDistances``) a distance is therefore computed again only where that lower
+bound from its last exact value could come near the margin.
 """
 from __future__ import annotations
 
@@ -147,6 +152,27 @@ class CollisionGeometry:
             out[k] = [r.min_distance for r in results]
         return out
 
+    def pair_distances(self, q: np.ndarray, sample: np.ndarray,
+                       pair: np.ndarray) -> np.ndarray:
+        """d of the entries (sample[r], pair[r]) at configurations ``q`` (N, dof), shape
+        (R,): the geometry placed once per sample, then only the pairs asked for."""
+        out = np.empty(len(sample))
+        order = np.argsort(sample, kind='stable')
+        starts = np.flatnonzero(np.diff(sample[order], prepend=-1))
+        for first, last in zip(starts, np.append(starts[1:], len(order))):
+            rows = order[first:last]
+            pin.updateGeometryPlacements(self.model, self.data, self.geometry,
+                                         self.geometry_data, q[sample[rows[0]]])
+            for r in rows:
+                out[r] = pin.computeDistance(self.geometry, self.geometry_data,
+                                             int(pair[r])).min_distance
+        return out
+
+    def motion_bound(self, dq: np.ndarray, pair: np.ndarray) -> np.ndarray:
+        """Σ_k ρ_pk |Δq_k| (module docstring) of entries r of pairs ``pair`` (R,) for
+        joint displacements ``dq`` (R, nv): how far each pair's distance can move."""
+        return np.einsum('rk,rk->r', np.abs(dq), self._lever[pair])
+
     def jacobian(self, q: np.ndarray, sample: np.ndarray, pair: np.ndarray) -> np.ndarray:
         """∂d/∂q of rows (sample[r], pair[r]) at configurations ``q`` (N, dof), shape
         (R, dof): nᵀ (J_p₂ − J_p₁) with the witness points at q[sample[r]]."""
@@ -230,6 +256,45 @@ class CollisionGeometry:
             r = self._results[i]
             return r.getNearestPoint1(), r.getNearestPoint2()
         return _clearance(self.distance_values(q), witness, self.names, t)
+
+
+class IncrementalDistances:
+    """The distances of fixed entries (sample k, pair p) while the samples' configurations
+    q_k change along an optimization, each computed exactly only where it could lie near
+    the margin.
+
+    Each entry keeps the configuration q̂ of its last exact distance d̂. By the bound of
+    the module docstring,
+
+        d(q_k) ≥ d̂ − Σ_j ρ_pj |q_kj − q̂_j| =: d̲,
+
+    so an entry whose d̲ is at least ``threshold`` takes d̲, and the others are computed
+    (and become the new q̂, d̂). Clearance rows built from d̲ over-state their value there,
+    never under-state it: below the threshold every distance is exact.
+    """
+
+    def __init__(self, geometry: CollisionGeometry, sample: np.ndarray, pair: np.ndarray,
+                 threshold: float):
+        self.geometry = geometry
+        self.sample, self.pair = np.asarray(sample), np.asarray(pair)
+        self.threshold = threshold
+        self._q = np.full((len(self.sample), geometry.model.nv), np.nan)
+        self._d = np.full(len(self.sample), -np.inf)
+        self._last = None
+
+    def __call__(self, q: np.ndarray) -> np.ndarray:
+        """d (exact or d̲) of every entry at the sample configurations q (N, nv)."""
+        if self._last is not None and np.array_equal(self._last[0], q):
+            return self._last[1]
+        at = q[self.sample]
+        lower = self._d - self.geometry.motion_bound(at - self._q, self.pair)
+        stale = np.flatnonzero(~(lower >= self.threshold))
+        exact = self.geometry.pair_distances(q, self.sample[stale], self.pair[stale])
+        self._q[stale], self._d[stale] = at[stale], exact
+        d = lower
+        d[stale] = exact
+        self._last = (q.copy(), d)
+        return d
 
 
 def _clearance(distance, witness, names, t) -> Clearance:

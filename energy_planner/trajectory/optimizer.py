@@ -40,7 +40,8 @@ import numpy as np
 from threadpoolctl import ThreadpoolController
 
 from energy_planner.trajectory import curvature, energy, evaluate, sqp
-from energy_planner.trajectory.collision import Clearance, CollisionGeometry
+from energy_planner.trajectory.collision import (Clearance, CollisionGeometry,
+                                                 IncrementalDistances)
 from energy_planner.trajectory.curvature import torque_jacobian
 from energy_planner.trajectory.dynamics import (gravity_jacobian, inverse_dynamics,
                                                 inverse_dynamics_derivatives)
@@ -88,10 +89,14 @@ FEASIBILITY_TOLERANCE = 1e-6
 # a tenth of what that check accepts (LIMIT_TOLERANCE, CLEARANCE_TOLERANCE_M). SLSQP
 # often approaches a clearance row's boundary from outside for its whole budget.
 NEAR_FEASIBLE_TOLERANCE = 1e-4
-# The SQP's KKT tolerance (scaled units: f / |f(x₀)| and the rows' ratios), and that of
-# the energy-loss continuation stage on the integrand smoothed with ε = 1 W.
+# The SQP's KKT tolerance (scaled units: f / |f(x₀)| and the rows' ratios), and the KKT
+# and feasibility tolerances of the energy-loss continuation stage on the integrand
+# smoothed with ε = 1 W: that stage only brings the next one near its solution (measured
+# on the solvers benchmark: 1e-3 and 1e-7 there cost P3, P4 and P6 a third more
+# iterations, for the same plans or dearer ones).
 SQP_TOLERANCE = 1e-6
-CONTINUATION_TOLERANCE = 1e-3
+CONTINUATION_TOLERANCE = 1e-2
+CONTINUATION_FEASIBILITY = 1e-4
 CONTINUATION_SMOOTHING_W = 1.0
 FTOL_REL = 1e-8
 XTOL_REL = 1e-8
@@ -105,6 +110,11 @@ COLLISION_SOFTMIN_M = 5e-4
 # A sample whose weight in its window's soft minimum is below this leaves the row's
 # gradient (it is then more than 27 σ above the window's minimum).
 COLLISION_WEIGHT_FLOOR = 1e-12
+# A window's distances are exact within this of the margin (``IncrementalDistances``;
+# beyond it, a lower bound from their last exact value): the rows within ROW_MARGIN (3 cm
+# in clearance) of the margin are the ones that enter the SQP's subproblems, and beyond
+# them only the sign of a row counts.
+COLLISION_EXACT_BAND_M = 0.05
 # Clearance rows within this distance of the margin join the working set at the start of a
 # solve, and after a run. A wide start: a run that ignores a pair drives deep into it and
 # rarely recovers (the cell task of bench/collision.py: no feasible point in 120 s with
@@ -292,7 +302,6 @@ class TrajectoryOptimizer:
         self.points = [_SectorPoints(problem, self.quadrature, t) for t in self.torque_extra]
         self.collision = (geometry or CollisionGeometry(self.robot, problem.obstacles)) \
             if problem.checks_collisions else None
-        self._distances = [None] * n_sectors
         if self.collision is None:
             collision_points = [(0, np.zeros(0)) for _ in range(n_sectors)]
         elif collision_points is None:
@@ -312,6 +321,10 @@ class TrajectoryOptimizer:
             self._collision_index.append(_CollisionWindows.of(
                 n, len(extra), self.collision.strides if self.collision is not None
                 else np.zeros(0, int)))
+        self._distances = [] if self.collision is None else [
+            IncrementalDistances(self.collision, windows.sample, windows.pair,
+                                 problem.options.collision_margin_m + COLLISION_EXACT_BAND_M)
+            for windows in self._collision_index]
         self._pin_data = self.robot.model.createData()
         # ε of the energy-loss integrand: the problem's, but for a continuation stage.
         self.smoothing_w = problem.options.smoothing_w
@@ -351,16 +364,8 @@ class TrajectoryOptimizer:
         w_k < COLLISION_WEIGHT_FLOOR are left out of the sum."""
         basis = self._collision_basis[s]
         q = basis @ z
-        # The distances of the last z of each sector: a line search's values and the
-        # derivatives at the point it accepts share them.
-        known = self._distances[s]
-        if known is not None and np.array_equal(known[0], z):
-            d = known[1]
-        else:
-            d = self.collision.distance_values(q)
-            self._distances[s] = (z.copy(), d)
         windows = self._collision_index[s]
-        member_d = d[windows.sample, windows.pair]
+        member_d = self._distances[s](q)
         d_min = np.minimum.reduceat(member_d, windows.starts)
         excess = np.exp(-(member_d - d_min[windows.row]) / COLLISION_SOFTMIN_M)
         total = np.add.reduceat(excess, windows.starts)
@@ -834,17 +839,19 @@ class TrajectoryOptimizer:
         nlp = _Nlp(self)
         x = x0
         epsilon = self.problem.options.smoothing_w
-        stages = [(epsilon, SQP_TOLERANCE)]
+        stages = [(epsilon, sqp.Options(tolerance=SQP_TOLERANCE))]
         if cold and epsilon < CONTINUATION_SMOOTHING_W and self.problem.objective in (
                 Objective.ENERGY_LOSS, Objective.ENERGY_LOSS_SHARED_BUS):
-            stages.insert(0, (CONTINUATION_SMOOTHING_W, CONTINUATION_TOLERANCE))
+            stages.insert(0, (CONTINUATION_SMOOTHING_W, sqp.Options(
+                tolerance=CONTINUATION_TOLERANCE,
+                feasibility_tolerance=CONTINUATION_FEASIBILITY)))
         result = None
         try:
-            for smoothing, tolerance in stages:
+            for smoothing, options in stages:
                 self.smoothing_w = smoothing
                 self._cache_x = self._values_x = None
                 with np.errstate(over='ignore', invalid='ignore'):
-                    result = sqp.minimize(nlp, x, sqp.Options(tolerance=tolerance),
+                    result = sqp.minimize(nlp, x, options,
                                           deadline=deadline, callback=callback)
                 x = result.x
                 if result.termination in ('time budget reached', 'stopped'):
