@@ -36,6 +36,7 @@ if __package__ in (None, ''):        # run as a script: make `bench` importable
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import numpy as np
+import pinocchio as pin
 
 from bench import common
 import nlopt
@@ -256,7 +257,7 @@ class _QuadratureCost:
             raise ValueError('the cost-only evaluation is written for the effort objective')
         self.layout = optimizer.layout
         self.model = optimizer.robot.model
-        self.data = self.model.createData()
+        self.pool = pin.ModelPool(self.model, 1)
         self.weights = optimizer.quadrature.weights
         self.basis = [tuple(b[p.quad] for b in p.basis) for p in optimizer.points]
 
@@ -264,7 +265,7 @@ class _QuadratureCost:
         cost = 0.0
         for s, (a0, a1, a2) in enumerate(self.basis):
             z, T, _ = self.layout.sector_state(x, s)
-            tau = inverse_dynamics(self.model, self.data, a0 @ z, a1 @ z / T, a2 @ z / T ** 2)
+            tau = inverse_dynamics(self.pool, a0 @ z, a1 @ z / T, a2 @ z / T ** 2)
             cost += T * self.weights @ energy.effort(tau).value
         return float(cost)
 

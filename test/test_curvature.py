@@ -3,6 +3,7 @@ differences of the residuals it is built from: H = Σ Jᵀ W J with J = ∂r/∂
 (effort), and of the motor currents and powers (energy loss), recomputed here from the
 motor model, with the weights (2 T w; σ'(P) 2r T w and σ''(P) T w) frozen at x."""
 import numpy as np
+import pinocchio as pin
 import pytest
 
 from energy_planner.robot import Payload
@@ -35,8 +36,7 @@ def node_states(optimizer, x):
         z, T, _ = optimizer.layout.sector_state(x, s)
         a0, a1, a2 = points.basis
         q, qd, qdd = a0 @ z, a1 @ z / T, a2 @ z / T ** 2
-        out.append((T, qd, qdd, inverse_dynamics(optimizer.robot.model,
-                                                 optimizer.robot.model.createData(),
+        out.append((T, qd, qdd, inverse_dynamics(pin.ModelPool(optimizer.robot.model, 1),
                                                  q, qd, qdd)))
     return out
 

@@ -130,11 +130,10 @@ def joint_torques(robot: Robot, q: np.ndarray, qd: np.ndarray,
     if not q.shape == qd.shape == qdd.shape:
         raise ValueError(f'q, qd and qdd must have the same shape, got '
                          f'{q.shape}, {qd.shape} and {qdd.shape}')
-    data = robot.model.createData()
-    tau = np.empty_like(q)
-    for k in range(q.shape[0]):
-        tau[k] = pin.rnea(robot.model, data, q[k], qd[k], qdd[k])
-    return tau
+    # Pinocchio's RNEA over the batch in one call, on one thread (a single joint's
+    # torques come back as a vector).
+    tau = pin.rneaInParallel(1, pin.ModelPool(robot.model, 1), q.T, qd.T, qdd.T)
+    return tau.reshape(robot.model.nv, len(q)).T
 
 
 def motor_currents(robot: Robot, qdd: np.ndarray, tau: np.ndarray) -> np.ndarray:

@@ -37,6 +37,7 @@ from typing import Callable
 
 import nlopt
 import numpy as np
+import pinocchio as pin
 from threadpoolctl import ThreadpoolController
 
 from energy_planner.trajectory import curvature, energy, evaluate, sqp
@@ -326,6 +327,7 @@ class TrajectoryOptimizer:
                                  problem.options.collision_margin_m + COLLISION_EXACT_BAND_M)
             for windows in self._collision_index]
         self._pin_data = self.robot.model.createData()
+        self._pin_pool = pin.ModelPool(self.robot.model, 1)
         # ε of the energy-loss integrand: the problem's, but for a continuation stage.
         self.smoothing_w = problem.options.smoothing_w
         self._cache_x = self._values_x = None
@@ -493,7 +495,7 @@ class TrajectoryOptimizer:
             z, T, _ = layout.sector_state(x, s)
             a0, a1, a2 = points.basis
             q, qd, qdd = a0 @ z, a1 @ z / T, a2 @ z / T ** 2
-            tau = inverse_dynamics(robot.model, self._pin_data, q, qd, qdd)
+            tau = inverse_dynamics(self._pin_pool, q, qd, qdd)
             if self.problem.objective is Objective.TIME:
                 cost += T
             else:
