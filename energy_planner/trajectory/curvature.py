@@ -23,33 +23,35 @@ from __future__ import annotations
 import numpy as np
 
 from energy_planner.trajectory import energy
-from energy_planner.trajectory.dynamics import DynamicsDerivatives
 from energy_planner.trajectory.objective import Objective
 
 
-def torque_jacobian(dyn, basis, qd, qdd, T, n, joint) -> np.ndarray:
-    """∂τ_joint/∂y_s at points ``n`` (one row per (n, joint) pair), y_s = (vec z_s, T_s):
+def state_jacobians(basis, z, T, jac_y) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """∂q, ∂q̇, ∂q̈ at the points of ``basis`` = (A₀, A₁, A₂) with respect to x, each
+    (N, dof, len(x)), through jac_y = ∂y_s/∂x (y_s = (vec z_s, T_s); the identity gives
+    them with respect to y_s):
 
-        ∂τ_i/∂z[m, j] = (∂τ/∂q A₀ + ∂τ/∂q̇ A₁/T + M A₂/T²)[n, i, m, j]
-        ∂τ_i/∂T       = −(∂τ/∂q̇ q̇ + 2 M q̈)_i / T
+        q̃^(r) = A_r z / T^r:   ∂/∂z[m, j] = A_r[k, m] / T^r (joint j),   ∂/∂T = −r q̃^(r) / T.
     """
-    a0, a1, a2 = basis
-    d_tau_dz = (np.einsum('rj,rm->rmj', dyn.dtau_dq[n, joint], a0[n]) +
-                np.einsum('rj,rm->rmj', dyn.dtau_dqd[n, joint], a1[n] / T) +
-                np.einsum('rj,rm->rmj', dyn.mass[n, joint], a2[n] / T ** 2))
-    d_tau_dT = -(np.einsum('rj,rj->r', dyn.dtau_dqd[n, joint], qd[n]) +
-                 2.0 * np.einsum('rj,rj->r', dyn.mass[n, joint], qdd[n])) / T
-    return np.hstack([d_tau_dz.reshape(len(n), -1), d_tau_dT[:, None]])
+    m, dof = z.shape
+    by_z = jac_y[:-1].reshape(m, dof * jac_y.shape[1])
+    out = []
+    for r, a in enumerate(basis):
+        d = (a @ by_z).reshape(len(a), dof, -1) / T ** r
+        if r:
+            d -= (r / T ** (r + 1)) * (a @ z)[:, :, None] * jac_y[-1]
+        out.append(d)
+    return tuple(out)
 
 
-def _derivative_jacobian(basis_r, value, T, power):
-    """∂(A_r z / T^p)_kj/∂y_s, rows (k, j): A_r[k, m]/T^p at z[m, j], −p value/T at T."""
-    n, dof = value.shape
-    jac = np.zeros((n * dof, basis_r.shape[1] * dof + 1))
-    jac[:, :-1] = np.einsum('km,jl->kjml', basis_r / T ** power,
-                            np.eye(dof)).reshape(n * dof, -1)
-    jac[:, -1] = -power * value.ravel() / T
-    return jac
+def torque_jacobian(dyn, states) -> np.ndarray:
+    """∂τ/∂x at N points, shape (N, dof, len(x)), from the dynamics derivatives ``dyn``
+    and ``states`` = ``state_jacobians`` at the same points:
+
+        ∂τ/∂x = ∂τ/∂q ∂q/∂x + ∂τ/∂q̇ ∂q̇/∂x + M ∂q̈/∂x.
+    """
+    d_q, d_qd, d_qdd = states
+    return dyn.dtau_dq @ d_q + dyn.dtau_dqd @ d_qd + dyn.mass @ d_qdd
 
 
 def gauss_newton(problem, points, quadrature, layout, x, smoothing_w: float,
@@ -67,23 +69,25 @@ def gauss_newton(problem, points, quadrature, layout, x, smoothing_w: float,
     hessian = np.zeros((layout.size, layout.size))
     for s, sector in enumerate(points):
         z, T, jac_y = layout.sector_state(x, s)
+        # The sector's curvature lies on the variables its y_s depends on.
+        reached = np.flatnonzero(np.any(jac_y != 0.0, axis=0))
+        jac_y = jac_y[:, reached]
+        block = np.ix_(reached, reached)
         if problem.objective is Objective.EFFORT:
             rows = sector.quad
         else:
             rows = slice(sector.quad.start, sector.plus.stop)
         basis = tuple(a[rows] for a in sector.basis)
         qd, qdd = basis[1] @ z / T, basis[2] @ z / T ** 2
-        full = dynamics[s]
-        dyn = DynamicsDerivatives(full.tau[rows], full.dtau_dq[rows], full.dtau_dqd[rows],
-                                  full.mass[rows])
+        dyn = dynamics[s].at(rows)
         n_points = len(qd)
-        d_tau = torque_jacobian(dyn, basis, qd, qdd, T, np.repeat(np.arange(n_points), dof),
-                                np.tile(np.arange(dof), n_points)) @ jac_y
+        states = state_jacobians(basis, z, T, jac_y)
+        d_tau = torque_jacobian(dyn, states).reshape(n_points * dof, -1)
         node_weight = T * weights
         n = len(weights)
         if problem.objective is Objective.EFFORT:
             row_weight = 2.0 * np.repeat(node_weight, dof)
-            hessian += (d_tau * row_weight[:, None]).T @ d_tau
+            hessian[block] += (d_tau * row_weight[:, None]).T @ d_tau
             continue
         motors = robot.motors
         g, km = motors.gear_ratio, motors.torque_constant
@@ -91,7 +95,7 @@ def gauss_newton(problem, points, quadrature, layout, x, smoothing_w: float,
         # ∂i/∂x at every point (node, node − δ, node + δ), rows (point, joint).
         d_current = (d_tau / (g * km)[joint][:, None] +
                      (motors.rotor_inertia * g / km)[joint][:, None] *
-                     (_derivative_jacobian(basis[2], qdd, T, 2) @ jac_y))
+                     states[2].reshape(n_points * dof, -1))
         current = energy.motor_current(motors, dyn.tau, qdd)
         node, minus, plus = slice(0, n * dof), slice(n * dof, 2 * n * dof), \
             slice(2 * n * dof, 3 * n * dof)
@@ -102,7 +106,7 @@ def gauss_newton(problem, points, quadrature, layout, x, smoothing_w: float,
         # ι = (i₊ − i₋)/(2δ) with δ = δ̃ T: ∂ι/∂x has the explicit −ι/T at T.
         d_rate = (d_current[plus] - d_current[minus]) / (2.0 * delta)
         d_rate -= np.outer(rate.ravel() / T, jac_y[-1])
-        d_velocity = _derivative_jacobian(basis[1][:n], qd[:n], T, 1) @ jac_y
+        d_velocity = states[1][:n].reshape(n * dof, -1)
         power = i * (motors.resistance * i + motors.inductance * rate + emf)
         d_power = ((2.0 * motors.resistance * i + motors.inductance * rate + emf
                     ).ravel()[:, None] * d_current[node] +
@@ -115,12 +119,12 @@ def gauss_newton(problem, points, quadrature, layout, x, smoothing_w: float,
             slope, bend = _smooth_derivatives(power.sum(axis=1), smoothing_w)
             slope = np.repeat(slope, dof)
             total = d_power.reshape(n, dof, -1).sum(axis=1)
-            hessian += (total * (node_weight * bend)[:, None]).T @ total
+            hessian[block] += (total * (node_weight * bend)[:, None]).T @ total
         else:
             slope, bend = _smooth_derivatives(power.ravel(), smoothing_w)
             w = np.repeat(node_weight, dof)
-            hessian += (d_power * (w * bend)[:, None]).T @ d_power
-        hessian += (d_current[node] * (np.repeat(node_weight, dof) * slope * copper)[:, None]
+            hessian[block] += (d_power * (w * bend)[:, None]).T @ d_power
+        hessian[block] += (d_current[node] * (np.repeat(node_weight, dof) * slope * copper)[:, None]
                     ).T @ d_current[node]
     return hessian
 

@@ -30,6 +30,11 @@ class DynamicsDerivatives:
     dtau_dqd: np.ndarray
     mass: np.ndarray
 
+    def at(self, points) -> 'DynamicsDerivatives':
+        """The same quantities at the points ``points`` (an index or a slice) alone."""
+        return DynamicsDerivatives(self.tau[points], self.dtau_dq[points],
+                                   self.dtau_dqd[points], self.mass[points])
+
     def pullback(self, d_tau: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Chain rule for a function of τ: given ∂f/∂τ (N, dof), return ∂f/∂q, ∂f/∂q̇ and
         ∂f/∂q̈ through τ, each (N, dof)."""

@@ -43,7 +43,7 @@ from threadpoolctl import ThreadpoolController
 from energy_planner.trajectory import curvature, energy, evaluate, sqp
 from energy_planner.trajectory.collision import (Clearance, CollisionGeometry,
                                                  IncrementalDistances)
-from energy_planner.trajectory.curvature import torque_jacobian
+from energy_planner.trajectory.curvature import state_jacobians, torque_jacobian
 from energy_planner.trajectory.dynamics import (gravity_jacobian, inverse_dynamics,
                                                 inverse_dynamics_derivatives)
 from energy_planner.trajectory.objective import Objective
@@ -548,8 +548,14 @@ class TrajectoryOptimizer:
                 point = working // dof % len(idx)
                 joint = working % dof
                 sign = np.where(working < len(ratio), 1.0, -1.0)[:, None]
-                jac = torque_jacobian(dyn, points.basis, qd, qdd, T, idx[point], joint)
-                jacobians.append(sign * jac / tau_max[joint][:, None] @ jac_y)
+                # At the points of the working rows, on the variables y_s depends on.
+                at, row_point = np.unique(idx[point], return_inverse=True)
+                reached = np.flatnonzero(np.any(jac_y != 0.0, axis=0))
+                jac = np.zeros((len(working), layout.size))
+                jac[:, reached] = torque_jacobian(dyn.at(at), state_jacobians(
+                    tuple(a[at] for a in points.basis), z, T,
+                    jac_y[:, reached]))[row_point, joint]
+                jacobians.append(sign * jac / tau_max[joint][:, None])
 
             hull, jac_hull = self._hull_values(z, T, self._hull_rows[s])
             rows.append(hull)
@@ -641,8 +647,10 @@ class TrajectoryOptimizer:
             idx = points.torque
             point = np.repeat(np.arange(len(idx)), dof)
             joint = np.tile(np.arange(dof), len(idx))
+            by_y = torque_jacobian(dyn.at(idx), state_jacobians(
+                tuple(a[idx] for a in points.basis), z, T, np.eye(m * dof + 1)))
             torque = np.hstack([
-                torque_jacobian(dyn, points.basis, qd, qdd, T, idx[point], joint)[:, ends],
+                by_y[point, joint][:, ends],
                 d_tau_dg[idx[point], joint]]) / robot.limits.torque[joint][:, None]
             _, jac_hull = self._hull_values(z, T, self._hull_rows[s])
             hull = np.hstack([jac_hull[:, ends], np.zeros((len(jac_hull), 3))])
