@@ -73,18 +73,26 @@ def set_fields(msg, values: dict, path: str = '') -> None:
 
 
 @pytest.fixture(scope='module')
-def service():
-    """trajectory_service started by the README's command line (the wheels' form)."""
+def service(tmp_path_factory):
+    """trajectory_service started by the README's command line (the wheels' form), its
+    output in a file (a pipe nobody reads would block it once full)."""
     (words,) = command_lines('trajectory_service')
     path = shutil.which(words[0])
     if path is None:
         pytest.fail('trajectory_service is not on PATH: run the tests as make test does '
                     '(source scripts/workspace.sh)')
-    process = subprocess.Popen([path, *words[1:]], stdout=subprocess.PIPE,
-                               stderr=subprocess.STDOUT, text=True)
-    yield process
-    process.terminate()
-    process.wait(timeout=30)
+    log = tmp_path_factory.mktemp('service') / 'trajectory_service.log'
+    with open(log, 'w') as output:
+        process = subprocess.Popen([path, *words[1:]], stdout=output,
+                                   stderr=subprocess.STDOUT, text=True)
+        yield process
+        process.terminate()
+        try:
+            process.wait(timeout=30)
+        except subprocess.TimeoutExpired:
+            process.kill()
+            pytest.fail('trajectory_service did not stop within 30 s of SIGTERM; its '
+                        f'output:\n{log.read_text()[-3000:]}')
 
 
 def test_ros2_run_starts_the_same_node_where_ros2_run_looks_for_it():
