@@ -92,10 +92,16 @@ class Options:
     rows and of the curvature model holds over a radian or less, not over the several
     radians that a flat direction of the Gauss–Newton model would otherwise allow. Δ
     shrinks to the step the line search took where it cut one (a trust region in the
-    ∞-norm, adapted by the line search), and doubles after a full step."""
+    ∞-norm, adapted by the line search), and doubles after a full step.
+
+    ``f_tolerance`` (``_stalled``): a millionth of the objective over
+    STALL_ITERATIONS iterations, far below what any reported cost resolves. Measured on
+    the solvers benchmark and the demo cell's tasks: 1e-10 let creeping iterations (steps
+    of 1e-4 rad, each taking 4e-7 of the cost off) run to the iteration limit; 1e-6
+    ends them with costs within 2e-6 of theirs."""
 
     tolerance: float = 1e-6
-    f_tolerance: float = 1e-10
+    f_tolerance: float = 1e-6
     feasibility_tolerance: float = 1e-7
     max_iterations: int = 200
     max_step: float = 1.0
@@ -249,8 +255,8 @@ def _stalled(history, options: Options) -> bool:
     """The objective has changed by at most ``f_tolerance`` (relative) over the last
     STALL_ITERATIONS iterations, all feasible: where the curvature model misses a
     direction (a negative curvature of the Lagrangian that Q ⪰ 0 cannot represent), the
-    KKT residual can stay above its tolerance while the iterates no longer move the
-    objective."""
+    KKT residual can stay above its tolerance while the iterates creep, each moving the
+    objective by less than the model's over-estimated curvature lets it."""
     if len(history) <= STALL_ITERATIONS:
         return False
     recent = history[-STALL_ITERATIONS - 1:]
