@@ -105,29 +105,37 @@ class Subproblem:
         return Step(np.asarray(d)[:n], multipliers, lam[n + m:], lam[:n], elastic)
 
     def _elastic(self, h, gradient, c, a, upper, lower, sense):
-        """The elastic form: variables (d, t), rows c + J d − t ≤ 0, t ≥ 0, one slack per
-        inequality row (so that the ℓ₁ violation it minimizes is the merit function's).
+        """The elastic form: variables (d, t), rows c_i + J_i d − t_i ≤ 0 and t ≥ 0 for the
+        rows violated at x (c_i > 0), the others as they are: d = 0, t = c⁺ is feasible
+        (x keeps the bounds and the linear equalities), and the ℓ₁ violation it minimizes
+        is the merit function's, without letting a row that holds at x give way. One slack
+        per violated row, not per row: the subproblem grows by the few rows a step broke
+        (all of them where none is violated, as after a numerical failure).
         Returns (d, DAQP's flag, multipliers of the bounds on d, the rows and the
         equalities)."""
         n, m = self.size, len(c)
         p = len(a) - m
+        soft = np.flatnonzero(c > 0.0)
+        if not len(soft):
+            soft = np.arange(m)
+        k = len(soft)
         weight = ELASTIC_WEIGHT * (1.0 + float(np.abs(gradient).max()))
-        h_e = np.zeros((n + m, n + m))
+        h_e = np.zeros((n + k, n + k))
         h_e[:n, :n] = h
-        h_e[n:, n:] = ELASTIC_REGULARIZATION * (1.0 + float(np.trace(h)) / n) * np.eye(m)
-        slack = np.zeros((len(a), m))
-        slack[:m] = -np.eye(m)
+        h_e[n:, n:] = ELASTIC_REGULARIZATION * (1.0 + float(np.trace(h)) / n) * np.eye(k)
+        slack = np.zeros((len(a), k))
+        slack[soft, np.arange(k)] = -1.0
         a_e = np.ascontiguousarray(np.hstack([a, slack]))
-        upper_e = np.concatenate([upper[:n], np.full(m, INFINITY), upper[n:]])
-        lower_e = np.concatenate([lower[:n], np.zeros(m), lower[n:]])
+        upper_e = np.concatenate([upper[:n], np.full(k, INFINITY), upper[n:]])
+        lower_e = np.concatenate([lower[:n], np.zeros(k), lower[n:]])
         sense_e = np.zeros(len(upper_e), dtype=np.int32)
-        sense_e[n + m + m:] = sense[n + m:]
-        d, _, flag, info = daqp.solve(h_e, np.concatenate([gradient, np.full(m, weight)]),
+        sense_e[n + k + m:] = sense[n + m:]
+        d, _, flag, info = daqp.solve(h_e, np.concatenate([gradient, np.full(k, weight)]),
                                       a_e, upper_e, lower_e, sense_e)
         if flag not in DAQP_OPTIMAL:
             return np.zeros(n), flag, np.zeros(n + m + p)
         lam = np.asarray(info['lam'])
-        return np.asarray(d)[:n], flag, np.concatenate([lam[:n], lam[n + m:]])
+        return np.asarray(d)[:n], flag, np.concatenate([lam[:n], lam[n + k:]])
 
 
 def _regularized(hessian: np.ndarray) -> np.ndarray:
