@@ -183,11 +183,13 @@ class CollisionGeometry:
         order = np.argsort(row_sample, kind='stable')
         bounds = np.searchsorted(row_sample[order], np.arange(len(samples) + 1))
         for u, k in enumerate(samples):
-            pin.computeDistances(self.model, self.data, self.geometry, self.geometry_data, q[k])
             pin.computeJointJacobians(self.model, self.data, q[k])
             jac[u] = self.data.J              # world frame: v(p) = v₀ + ω × p
+            # The placements from those kinematics; then the rows' pairs alone.
+            pin.updateGeometryPlacements(self.model, self.data, self.geometry,
+                                         self.geometry_data)
             for r in order[bounds[u]:bounds[u + 1]]:
-                result = self._results[pair[r]]
+                result = pin.computeDistance(self.geometry, self.geometry_data, int(pair[r]))
                 normal[r] = result.normal
                 point1[r] = result.getNearestPoint1()
                 point2[r] = result.getNearestPoint2()
