@@ -35,8 +35,10 @@ $(BUILD_STAMP): $(VENV_STAMP) $(SOURCES)
 	touch $@
 
 CELL ?= pick_and_place
+# The lines of robots write their section of docs/DEMO_LINES.md; another cell only out/.
+LINE_CELLS := line4 line12
 demo: $(BUILD_STAMP)
-	$(IN_WS) python -m energy_planner.cli demo --cell $(CELL) $(if $(filter pick_and_place,$(CELL)),--results docs/DEMO.md,--out out/$(CELL))
+	$(IN_WS) python -m energy_planner.cli demo --cell $(CELL) $(if $(filter pick_and_place,$(CELL)),--results docs/DEMO.md,--out out/$(CELL) $(if $(filter $(LINE_CELLS),$(CELL)),--results docs/DEMO_LINES.md --section))
 
 test: $(BUILD_STAMP)
 	$(IN_WS) python -m pytest -q test

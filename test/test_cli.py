@@ -350,18 +350,22 @@ def test_cli_imports_no_ros():
 
 # --- demo -------------------------------------------------------------------------------
 
-@pytest.mark.parametrize('argv, out, results, returned, code', [
-    (['demo'], Path('out'), None, None, 0),
+@pytest.mark.parametrize('argv, out, results, section, returned, code', [
+    (['demo'], Path('out'), None, False, None, 0),
     (['demo', '--out', 'elsewhere', '--results', 'docs/DEMO.md'], Path('elsewhere'),
-     Path('docs/DEMO.md'), 3, 3),
+     Path('docs/DEMO.md'), False, 3, 3),
+    (['demo', '--cell', 'line4', '--out', 'out/line4', '--results', 'docs/DEMO_LINES.md',
+      '--section'], Path('out/line4'), Path('docs/DEMO_LINES.md'), True, None, 0),
 ])
-def test_demo_passes_out_to_the_demo_module(monkeypatch, argv, out, results, returned, code):
+def test_demo_passes_out_to_the_demo_module(monkeypatch, argv, out, results, section,
+                                            returned, code):
     calls = []
     fake = types.ModuleType('energy_planner.nodes.demo')
     fake.run = lambda args: calls.append(args) or returned
     monkeypatch.setitem(sys.modules, 'energy_planner.nodes.demo', fake)
     assert cli.main(argv) == code
     assert len(calls) == 1 and calls[0].out == out and calls[0].results == results
+    assert calls[0].section is section
 
 
 def test_verbose_is_accepted_before_and_after_the_command(monkeypatch):

@@ -75,3 +75,32 @@ def test_the_table_reads_the_schedules_energies_and_counts_the_scheduled_objects
         assert (row.motion_energy_j, row.idle_energy_j) == (900.0 + k, 300.0)
         assert (row.baseline_motion_energy_j, row.baseline_idle_energy_j) == (1200.0, 400.0)
         assert (row.scheduled, row.objects) == (1, 2)
+
+
+def test_the_clearance_report_keeps_the_closest_robot_and_pair_for_the_page():
+    shipped = load_cell('pick_and_place')
+    cell = dataclasses.replace(shipped, options=dataclasses.replace(shipped.options,
+                                                                    check_collisions=True))
+    home = {r.name: np.tile(r.home, (50, 1)) for r in cell.robots}
+    path = home.copy()
+    path['robot1'] = np.vstack([home['robot1'][:25], np.tile(into_the_conveyor(cell), (5, 1)),
+                                home['robot1'][:20]])
+    results = []
+    assert _clearance(cell, schedule(cell, path, {'robot1': 0.0, 'robot2': 0.0}),
+                      'energy_loss', results)
+    (found,) = results
+    assert (found.objective, found.robot_name, found.pair_name) == (
+        'energy_loss', 'robot1', 'robot1-robot2')
+    assert found.closer and found.robot_m < cell.options.collision_margin_m < found.pair_m
+    assert found.margin_m == cell.options.collision_margin_m
+
+
+def test_unscheduled_objects_are_listed_with_their_reasons():
+    from energy_planner_msgs.msg import ScheduledTask
+    from energy_planner.nodes.demo import OBJECTIVES, unscheduled
+    schedules = {o: Schedule() for o in OBJECTIVES}
+    schedules[OBJECTIVES[1]].tasks = [
+        ScheduledTask(object_id='object1', status=ScheduledTask.DONE),
+        ScheduledTask(object_id='object2', status=ScheduledTask.UNSCHEDULABLE,
+                      reason='left every picking area')]
+    assert unscheduled(schedules) == ((OBJECTIVES[1], 'object2', 'left every picking area'),)

@@ -1,8 +1,9 @@
 """``energy-planner demo [--cell NAME] [--out DIR] [--results FILE.md]``:
 ``energy_planner.nodes.demo.run(args)`` with ``args.cell`` (a shipped cell's name or a
 cell file, default pick_and_place), ``args.out`` (a ``Path``, default ``out/``)
-and ``args.results`` (a ``Path`` or None: the page ``demo_page`` writes); the exit status
-is the demo's."""
+``args.results`` (a ``Path`` or None: the page ``demo_page`` writes) and ``args.section``
+(write the run as its cell's section of that page, keeping the other cells'); the exit
+status is the demo's."""
 from __future__ import annotations
 
 from pathlib import Path
@@ -21,6 +22,10 @@ def add_parser(commands, parents) -> None:
     parser.add_argument('--results', type=Path, default=None, metavar='FILE.md',
                         help='also write the Table 4.1 analog, with the date, commit and '
                              'machine, to this page (make demo: docs/DEMO.md)')
+    parser.add_argument('--section', action='store_true',
+                        help="with --results: write the run as its cell's section of the "
+                             "page, keeping the other cells' sections (make demo "
+                             'CELL=line4: docs/DEMO_LINES.md)')
     parser.set_defaults(run=run)
 
 

@@ -20,6 +20,7 @@ skips their optimizations.
 from __future__ import annotations
 
 import itertools
+import math
 import os
 import random
 import shutil
@@ -111,6 +112,7 @@ def run(args) -> int:
     cell = load_cell(cell_name)
     machine = run_info.machine()          # its load average before the nodes start
     run_started = time.monotonic()
+    run_started_wall = time.time()        # cost models built before it came from the cache
 
     print(f'== cell {cell.cell_id}: {len(cell.robots)} robots, objectives '
           f'{", ".join(OBJECTIVES)}; starting the nodes', flush=True)
@@ -156,18 +158,30 @@ def run(args) -> int:
             return 1
         _spin_for(node, 1.0)       # the last timelines
         print(f'== both schedules in {time.monotonic() - started:.0f} s\n', flush=True)
-        models = cost_models(node, cell)
+        models, uses = cost_models(node, cell, built_before=run_started_wall)
         with lock:
             rows = table(schedules, len(objects))
-            failed = report(cell, schedules, rows, models, out)
+            clearances = []
+            failed = report(cell, schedules, rows, models, out, clearances)
             results = getattr(args, 'results', None)
             if results is not None:
-                demo_page.write(results, rows, demo_page.RunInfo(
+                info = demo_page.RunInfo(
                     date=time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime()),
                     commit=run_info.commit(Path(results).parent),
                     machine=run_info.machine_line(machine), cell=cell.cell_id,
-                    duration_s=time.monotonic() - run_started),
-                    figures=page_figures(out, Path(results).parent))
+                    duration_s=time.monotonic() - run_started)
+                if getattr(args, 'section', False):
+                    line = demo_page.LineRun(
+                        command=f'make demo CELL={cell_name}', robots=len(cell.robots),
+                        shared=cell.share_cost_models, models=tuple(uses),
+                        unscheduled=unscheduled(schedules), clearances=tuple(clearances))
+                    figures = page_figures(out, Path(results).parent,
+                                           prefix=f'demo_{cell.cell_id}_', kinds=('gantt',))
+                    demo_page.write_section(results, cell.cell_id, demo_page.line_section(
+                        rows, info, line, figures))
+                else:
+                    demo_page.write(results, rows, info,
+                                    figures=page_figures(out, Path(results).parent))
                 print(f'wrote {results}')
     finally:
         recorder.close()
@@ -178,14 +192,16 @@ def run(args) -> int:
     return 1 if failed else 0
 
 
-def cost_models(node, cell) -> dict:
+def cost_models(node, cell, built_before: float = math.inf) -> tuple[dict, list]:
     """{objective: [(label, CostModel)]}: the models of every robot's tasks, from the
     cost_model node's cache (GetCostModel by the task's definition); one per group of
-    robots placed alike (``Cell.model_robot``), labelled with all their names."""
+    robots placed alike (``Cell.model_robot``), labelled with all their names. And the
+    same models as ``demo_page.ModelUse``, from the cache where built before
+    ``built_before`` (s since the epoch)."""
     client = node.create_client(GetCostModel, '/get_cost_model')
-    models = {}
+    models, uses = {}, []
     if not client.wait_for_service(timeout_sec=10.0):
-        return models
+        return models, uses
     for objective in OBJECTIVES:
         for i, r in enumerate(cell.robots):
             if cell.model_robot(i) != i:
@@ -202,7 +218,16 @@ def cost_models(node, cell) -> dict:
                     label = f'{names} from {"home" if from_home else "place"}'
                     models.setdefault(objective, []).append(
                         (label, conversions.cost_model_from_msg(response.model)))
-    return models
+                    built_at = seconds_from_time(response.model.built_at)
+                    uses.append(demo_page.ModelUse(objective, label, built_at < built_before))
+    return models, uses
+
+
+def unscheduled(schedules) -> tuple:
+    """(objective, object id, reason) of every object a schedule could not take."""
+    return tuple((objective, t.object_id, t.reason) for objective in OBJECTIVES
+                 for t in schedules[objective].tasks
+                 if t.status == ScheduledTask.UNSCHEDULABLE)
 
 
 def _wait(node, condition, timeout_s) -> bool:
@@ -220,10 +245,11 @@ def _spin_for(node, seconds):
         rclpy.spin_once(node, timeout_sec=0.05)
 
 
-def report(cell, schedules, rows, models, out: Path) -> bool:
+def report(cell, schedules, rows, models, out: Path, clearances=None) -> bool:
     """Prints the tables (``rows``: ``table``), writes the plots; True if an object went
     unscheduled or, where the cell checks collisions, a timeline comes closer than the
-    margin."""
+    margin. Appends each objective's ``demo_page.ClearanceResult`` to ``clearances``
+    where given."""
     failed = False
     print('Table 4.1 analog [J]: ours = optimized trajectories at the scheduled times; '
           'time-optimal = Ruckig through the same waypoints, picking at the same times')
@@ -257,7 +283,7 @@ def report(cell, schedules, rows, models, out: Path) -> bool:
                   f'{seconds_from_time(t.pick_time) - origin:9.2f} {t.execution_time_s:6.2f} '
                   f'{t.predicted_energy:8.2f} {t.realized_energy:8.2f}')
         _plots(cell, objective, s, origin, models, out)
-        failed |= _clearance(cell, s)
+        failed |= _clearance(cell, s, objective, clearances)
     print(f'\ntimes from the first start; plots and cell.mcap in {out}/')
     return failed
 
@@ -268,16 +294,17 @@ PAGE_FIGURES = (('gantt', 'which robot takes which object, and when'),
                 ('timelines', "each robot's joint positions over the schedule (thesis Fig. 4.7)"))
 
 
-def page_figures(out: Path, docs: Path) -> list[tuple[str, str]]:
-    """Copy the first objective's figures of ``out`` into ``docs`` as
-    ``demo_<kind>.png``; returns (caption, file name) of those written."""
+def page_figures(out: Path, docs: Path, prefix: str = 'demo_',
+                 kinds=tuple(kind for kind, _ in PAGE_FIGURES)) -> list[tuple[str, str]]:
+    """Copy the first objective's figures of ``out`` of the ``kinds`` of PAGE_FIGURES into
+    ``docs`` as ``<prefix><kind>.png``; returns (caption, file name) of those written."""
     figures = []
     docs.mkdir(parents=True, exist_ok=True)
     for kind, what in PAGE_FIGURES:
         source = out / f'{OBJECTIVES[0]}_{kind}.png'
-        if source.is_file():
-            shutil.copyfile(source, docs / f'demo_{kind}.png')
-            figures.append((f'{OBJECTIVES[0]}: {what}', f'demo_{kind}.png'))
+        if kind in kinds and source.is_file():
+            shutil.copyfile(source, docs / f'{prefix}{kind}.png')
+            figures.append((f'{OBJECTIVES[0]}: {what}', f'{prefix}{kind}.png'))
     return figures
 
 
@@ -293,11 +320,13 @@ def table(schedules, objects: int) -> list[demo_page.ObjectiveResult]:
     return rows
 
 
-def _clearance(cell, s) -> bool:
+def _clearance(cell, s, objective: str = '', results=None) -> bool:
     """Prints the smallest distance of the schedule's timelines at their published
     samples: each robot to itself and its obstacles, and between the robots on the cell
     clock's sample instants (a resting robot holds its pose). True if one is closer than
-    the margin (− CLEARANCE_TOLERANCE_M) where the cell checks collisions."""
+    the margin (− CLEARANCE_TOLERANCE_M) where the cell checks collisions. Appends the
+    smallest of each kind as a ``demo_page.ClearanceResult`` of ``objective`` to
+    ``results`` where given."""
     margin = cell.options.collision_margin_m
     robots = {r.name: r.robot for r in cell.robots if r.robot.collision is not None}
     timelines = {}
@@ -323,6 +352,14 @@ def _clearance(cell, s) -> bool:
         closer |= below
         print(f'    {name:16s} {c.distance:7.4f} m  {c.pair[0]} / {c.pair[1]}'
               f'{"  CLOSER THAN THE MARGIN" if below else ""}')
+    if results is not None:
+        # found: one row per robot, then one per pair of robots
+        own = min(found[:len(timelines)], key=lambda f: f[1].distance, default=('', None))
+        pair = min(found[len(timelines):], key=lambda f: f[1].distance, default=('', None))
+        results.append(demo_page.ClearanceResult(
+            objective, own[1].distance if own[1] is not None else math.inf, own[0],
+            pair[1].distance if pair[1] is not None else math.inf, pair[0],
+            f'{pair[1].pair[0]} / {pair[1].pair[1]}' if pair[1] is not None else '', margin, closer))
     return closer and checked
 
 
