@@ -125,12 +125,20 @@ scheduling:
   max_lead_s: 600.0                 # refuse arrivals reaching a picking area later [s]
   share_cost_models: true           # robots placed alike share C*(T) (Cell.model_robot)
 
-# What `make demo CELL=line12` sends: 24 objects 0.20 m apart (2 s at the
-# belt's 0.10 m/s), already on conveyor 1 when the cell starts.
+# What `make demo CELL=line12` sends: 8 objects 0.20 m apart (2 s at the
+# belt's 0.10 m/s), already on conveyor 1 when the cell starts; the MILP chooses which
+# of the 12 robots take them. The number keeps the first run within about forty
+# minutes on a 2-core machine: its time is the optimizations, not the schedule. Each
+# scheduler realizes its tasks one after another, and each object costs it three to
+# five solves at a trajectory_service (the time-optimal start, for the shared bus the
+# energy-loss start, up to three pick iterations, retimes of conflicting neighbours),
+# tens of seconds each on such a machine; the 12 objects of line4 take its shared-bus
+# scheduler about half an hour. The MILP itself schedules 12 robots x 100 tasks in
+# seconds (bench/scheduler_milp.py).
 arrivals:
   spacing: 0.20
   first_position: -0.20
-  count: 24
+  count: 8
 
 obstacles:
   - {name: conveyor_in, box: [21.6, 0.40, 0.10], position: [8.80, 0.0, 0.05]}
