@@ -127,8 +127,8 @@ scheduling:
 
 # What `make demo CELL=line12` sends: 8 objects 0.20 m apart (2 s at the
 # belt's 0.10 m/s), already on conveyor 1 when the cell starts; the MILP chooses which
-# of the 12 robots take them. The number keeps the first run within about forty
-# minutes on a 2-core machine: its time is the optimizations, not the schedule. Each
+# of the 12 robots take them. The number bounds the first run, about an hour on a
+# 2-core machine: its time is the builds and the optimizations, not the schedule. Each
 # scheduler realizes its tasks one after another, and each object costs it three to
 # five solves at a trajectory_service (the time-optimal start, for the shared bus the
 # energy-loss start, up to three pick iterations, retimes of conflicting neighbours),
