@@ -141,6 +141,13 @@ COLUMNS = ('ours: the optimized trajectories at the scheduled times; time-optima
            'depends on the load of the machine.')
 
 
+def _figures(figures) -> list[str]:
+    """The lines of ``figures``, (caption, path relative to the page) pairs: each image
+    with its caption below."""
+    return [line for caption, path in figures
+            for line in (f'![{caption}]({path})', '', f'*{caption}*', '')]
+
+
 def _duration(seconds: float) -> str:
     minutes, seconds = divmod(round(seconds), 60)
     return f'{minutes} min {seconds} s'
@@ -157,9 +164,8 @@ def markdown(results: list[ObjectiveResult], run: RunInfo, figures=()) -> str:
         run.machine, '',
         '## Thesis Table 4.1 analog [J]', '',
         *_table(results), '', COLUMNS, '',
+        *_figures(figures),
     ]
-    for caption, path in figures:
-        lines += [f'![{caption}]({path})', '', f'*{caption}*', '']
     return '\n'.join(lines)
 
 
@@ -226,10 +232,7 @@ def line_section(results: list[ObjectiveResult], run: RunInfo, line: LineRun,
         lines.append(f'| {c.objective} | {c.robot_m:.4f} ({c.robot_name}) | '
                      f'{c.pair_m:.4f} ({c.pair_name}: {c.pair_links}) | {c.margin_m:g} | '
                      f'{"CLOSER THAN THE MARGIN" if c.closer else "clear"} |')
-    lines.append('')
-    for caption, path in figures:
-        lines += [f'![{caption}]({path})', '', f'*{caption}*', '']
-    lines.append(_end(run.cell))
+    lines += ['', *_figures(figures), _end(run.cell)]
     return '\n'.join(lines)
 
 

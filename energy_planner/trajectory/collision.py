@@ -157,12 +157,9 @@ class CollisionGeometry:
         """d of the entries (sample[r], pair[r]) at configurations ``q`` (N, dof), shape
         (R,): the geometry placed once per sample, then only the pairs asked for."""
         out = np.empty(len(sample))
-        order = np.argsort(sample, kind='stable')
-        starts = np.flatnonzero(np.diff(sample[order], prepend=-1))
-        for first, last in zip(starts, np.append(starts[1:], len(order))):
-            rows = order[first:last]
+        for k, rows in _by_sample(sample):
             pin.updateGeometryPlacements(self.model, self.data, self.geometry,
-                                         self.geometry_data, q[sample[rows[0]]])
+                                         self.geometry_data, q[k])
             for r in rows:
                 out[r] = pin.computeDistance(self.geometry, self.geometry_data,
                                              int(pair[r])).min_distance
@@ -177,23 +174,19 @@ class CollisionGeometry:
         """∂d/∂q of rows (sample[r], pair[r]) at configurations ``q`` (N, dof), shape
         (R, dof): nᵀ (J_p₂ − J_p₁) with the witness points at q[sample[r]]."""
         n_rows = len(sample)
-        samples, row_sample = np.unique(sample, return_inverse=True)
-        jac = np.empty((len(samples), 6, self.model.nv))
+        jac = np.empty((n_rows, 6, self.model.nv))
         normal, point1, point2 = (np.empty((n_rows, 3)) for _ in range(3))
-        order = np.argsort(row_sample, kind='stable')
-        bounds = np.searchsorted(row_sample[order], np.arange(len(samples) + 1))
-        for u, k in enumerate(samples):
+        for k, rows in _by_sample(sample):
             pin.computeJointJacobians(self.model, self.data, q[k])
-            jac[u] = self.data.J              # world frame: v(p) = v₀ + ω × p
+            jac[rows] = self.data.J           # world frame: v(p) = v₀ + ω × p
             # The placements from those kinematics; then the rows' pairs alone.
             pin.updateGeometryPlacements(self.model, self.data, self.geometry,
                                          self.geometry_data)
-            for r in order[bounds[u]:bounds[u + 1]]:
+            for r in rows:
                 result = pin.computeDistance(self.geometry, self.geometry_data, int(pair[r]))
                 normal[r] = result.normal
                 point1[r] = result.getNearestPoint1()
                 point2[r] = result.getNearestPoint2()
-        jac = jac[row_sample]
         out = np.zeros((n_rows, self.model.nv))
         for points, side, sign in ((point1, 0, -1.0), (point2, 1, 1.0)):
             # nᵀ (J_v − [p]ₓ J_ω) = nᵀ J_v + (p × n)ᵀ J_ω, on the columns moving the body.
@@ -280,7 +273,8 @@ class IncrementalDistances:
         self.geometry = geometry
         self.sample, self.pair = np.asarray(sample), np.asarray(pair)
         self.threshold = threshold
-        self._q = np.full((len(self.sample), geometry.model.nv), np.nan)
+        # No exact distance yet: a lower bound of −∞ computes every entry at first.
+        self._q = np.zeros((len(self.sample), geometry.model.nv))
         self._d = np.full(len(self.sample), -np.inf)
         self._last = None
 
@@ -290,13 +284,23 @@ class IncrementalDistances:
             return self._last[1]
         at = q[self.sample]
         lower = self._d - self.geometry.motion_bound(at - self._q, self.pair)
-        stale = np.flatnonzero(~(lower >= self.threshold))
+        stale = np.flatnonzero(~(lower >= self.threshold))     # NaN (a NaN in q) is stale
         exact = self.geometry.pair_distances(q, self.sample[stale], self.pair[stale])
         self._q[stale], self._d[stale] = at[stale], exact
         d = lower
         d[stale] = exact
         self._last = (q.copy(), d)
         return d
+
+
+def _by_sample(sample: np.ndarray):
+    """(k, the rows r with sample[r] = k) for every sample k of ``sample``, in order."""
+    if not len(sample):
+        return
+    order = np.argsort(sample, kind='stable')
+    starts = np.flatnonzero(np.diff(sample[order]))
+    for rows in np.split(order, starts + 1):
+        yield int(sample[rows[0]]), rows
 
 
 def _clearance(distance, witness, names, t) -> Clearance:
