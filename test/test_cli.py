@@ -144,13 +144,16 @@ def test_json_starts_and_ends_at_the_poses_at_rest(planned, poses):
 
 def test_json_derivatives_match_finite_differences(planned):
     """qd and qdd are the derivatives of q and qd (not swapped, not scaled): central
-    differences at the 2 ms period agree to within the curvature term."""
+    differences at the 2 ms period agree to within the curvature term. q̈ is piecewise
+    linear with kinks at the knots, so the central difference of q̇ over a kink is off by
+    at most the change of q̈ over one period."""
     document = planned[2]
     t = np.array(document['t'])
     q, qd, qdd = (np.array(document[k]) for k in ('q', 'qd', 'qdd'))
     inner = slice(1, -1)
     np.testing.assert_allclose(np.gradient(q, t, axis=0)[inner], qd[inner], atol=1e-4)
-    np.testing.assert_allclose(np.gradient(qd, t, axis=0)[inner], qdd[inner], atol=0.05)
+    np.testing.assert_allclose(np.gradient(qd, t, axis=0)[inner], qdd[inner],
+                               atol=np.abs(np.diff(qdd, axis=0)).max())
     assert np.abs(qd).max() > 1.0 and np.abs(qdd).max() > 5.0    # the check has teeth
 
 

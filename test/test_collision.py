@@ -212,10 +212,10 @@ def test_a_plan_keeps_the_margin_and_is_cheap_without_it(ur10):
 
 def test_a_carried_object_keeps_the_margin_from_every_obstacle_it_does_not_touch(ur10):
     """A 0.6 m object below the tool and a crate where the arm's own plan sweeps it (at
-    least 0.15 m from every link, the object 0.16 m into it at mid-motion): the plan that
+    least 0.13 m from every link, the object 0.03 m into it at mid-motion): the plan that
     carries it keeps it clear. An obstacle it touches by design has no pair with it."""
     crate = obstacles_from_config([{'name': 'crate', 'box': [0.2, 0.2, 0.2],
-                                    'position': [0.215, -0.172, 0.439]}], 'obstacles')
+                                    'position': [-0.175, -0.21, 0.419]}], 'obstacles')
     problem = dataclasses.replace(clearance_problem(ur10, margin=0.05),
                                   robot=carrying(ur10, length=0.6), obstacles=crate)
     arm_only = plan(dataclasses.replace(problem, robot=ur10))

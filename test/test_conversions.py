@@ -157,3 +157,28 @@ def test_a_build_solve_asks_for_what_the_builder_reads(ur10):
     sent = conversions.build_solve_msg(task, Objective.ENERGY_LOSS, 2.5, None)
     back = conversions.cost_model_task_from_msg(sent, {'ur10': ur10}, DEFAULTS, 'problem')
     assert back.duration == Duration.free() and back.objective is Objective.ENERGY_LOSS
+
+
+def test_a_plan_message_carries_the_b_spline_its_trajectory_samples(ur10):
+    """A consumer that rebuilds the B-spline from the message alone (its knots, reduced
+    coordinates and sector durations; the boundary control points by the closed form of
+    eq. 3.2.12 on those knots) gets the positions of its JointTrajectory."""
+    from energy_planner.trajectory.optimizer import plan
+    from energy_planner.trajectory.spline import ORDER, basis_matrix
+    problem = TrajectoryProblem(ur10, (Waypoint(A), Waypoint(B)), Objective.EFFORT,
+                                Duration.given(2.0), SolverOptions(time_budget_s=60.0))
+    msg = conversions.plan_to_msg(plan(problem), 0.05, None)
+    knots = np.asarray(msg.knots)
+    a, b = knots[ORDER], knots[ORDER + 1]
+    z = np.asarray(msg.spline_coordinates).reshape(msg.interior_control_points + 6, 6)
+    T = msg.sector_durations_s[0]
+    q0, dq0, ddq0, q1, dq1, ddq1 = z[0], z[1] / T, z[2] / T ** 2, z[-1], z[-2] / T, z[-3] / T ** 2
+    a, b = a * T, b * T
+    c = np.concatenate([[q0, q0 + a / 3 * dq0, q0 + (a + b) / 3 * dq0 + a * b / 6 * ddq0],
+                        z[3:-3],
+                        [q1 - (a + b) / 3 * dq1 + a * b / 6 * ddq1, q1 - a / 3 * dq1, q1]])
+    t = np.array([p.time_from_start.sec + 1e-9 * p.time_from_start.nanosec
+                  for p in msg.trajectory.points])
+    positions = np.array([p.positions for p in msg.trajectory.points])
+    np.testing.assert_allclose(basis_matrix(knots, ORDER, t / T) @ c, positions,
+                               rtol=0, atol=1e-9)

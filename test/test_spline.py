@@ -4,8 +4,10 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 
-from energy_planner.trajectory.spline import (BOUNDARY_ROWS, ORDER, SectorSpline,
-                                              basis_matrix, clamped_knots)
+from energy_planner.errors import InvalidRequestError
+from energy_planner.trajectory.problem import SolverOptions
+from energy_planner.trajectory.spline import (BOUNDARY_ROWS, KNOT_PLACEMENTS, ORDER,
+                                              SectorSpline, basis_matrix, clamped_knots)
 
 INTERIOR_COUNTS = (0, 1, 2, 4, 8)
 DOF = 6
@@ -16,10 +18,10 @@ def random_s(rng, count=200):
     return np.concatenate([[0.0, 1.0], rng.uniform(0.0, 1.0, count)])
 
 
-def knot_spacing(spline: SectorSpline) -> float:
-    """Δ of eq. 3.2.10 with T = 1: Δ = 1/(n − 2p + 1), n = m + p knots."""
-    n_knots = spline.n_control + ORDER
-    return 1.0 / (n_knots - 2 * ORDER + 1)
+def end_spans(spline: SectorSpline) -> tuple[float, float]:
+    """(a, b): the first interior knot and the second one (T = 1). By symmetry of the knots
+    the last ones are 1 − a and 1 − b."""
+    return float(spline.knots[ORDER]), float(spline.knots[ORDER + 1])
 
 
 # --- basis -----------------------------------------------------------------------------
@@ -44,10 +46,28 @@ def test_clamped_basis_interpolates_the_end_control_points(order):
     assert_allclose(values[1], np.eye(7)[-1], rtol=0, atol=1e-14)
 
 
-def test_clamped_knots_are_uniform_inside_with_p_fold_ends():
-    knots = clamped_knots(9)        # m = 9, p = 4: 13 knots, interior spacing 1/6
+def test_clamped_knots_are_chebyshev_lobatto_inside_with_p_fold_ends():
+    knots = clamped_knots(9)        # m = 9, p = 4: 13 knots, 6 spans inside
+    inside = (1 - np.cos(np.pi * np.arange(7) / 6)) / 2
+    assert_allclose(knots, [0, 0, 0, *inside, 1, 1, 1], rtol=0, atol=1e-15)
+    spans = np.diff(knots[ORDER - 1:-ORDER + 1])
+    assert_allclose(spans, spans[::-1], rtol=0, atol=1e-15)      # symmetric
+    assert spans[0] < spans[1] < spans[2]                          # dense at the ends
+
+
+def test_uniform_knots_are_those_of_eq_3_2_10():
+    knots = clamped_knots(9, placement='uniform')
     assert_allclose(knots, [0, 0, 0, 0, 1 / 6, 2 / 6, 3 / 6, 4 / 6, 5 / 6, 1, 1, 1, 1],
                     rtol=0, atol=1e-15)
+    assert_allclose(SectorSpline(5, 'uniform').knots, clamped_knots(11, placement='uniform'))
+
+
+def test_an_unknown_knot_placement_is_refused_naming_the_field():
+    with pytest.raises(InvalidRequestError) as error:
+        SolverOptions(knot_placement='random')
+    assert error.value.field == 'options.knot_placement' and 'uniform' in error.value.reason
+    with pytest.raises(ValueError, match='placement'):
+        SectorSpline(5, 'random')
 
 
 def test_too_few_control_points_raise():
@@ -82,16 +102,19 @@ def test_interior_reduced_coordinates_are_the_free_control_points(k):
     assert_allclose(z_map[m - b:, :m - b], 0.0, atol=0)
 
 
+@pytest.mark.parametrize('placement', KNOT_PLACEMENTS)
 @pytest.mark.parametrize('k', INTERIOR_COUNTS)
-def test_reduced_to_control_matches_the_closed_form_of_eq_3_2_12(k):
-    """With p = 4 and T = 1 (z[1] = q̇₀, z[2] = q̈₀, z[−2] = q̇₁, z[−3] = q̈₁):
+def test_reduced_to_control_matches_the_closed_form_of_eq_3_2_12(k, placement):
+    """With p = 4, T = 1 (z[1] = q̇₀, z[2] = q̈₀, z[−2] = q̇₁, z[−3] = q̈₁) and the first
+    interior knots a < b (the last ones 1 − a > 1 − b):
 
-        c₁ = q₀,  c₂ = q₀ + Δ/(p−1) q̇₀,  c₃ = q₀ + 3Δ/(p−1) q̇₀ + 2Δ²/((p−1)(p−2)) q̈₀,
-        c_{m−2} = q₁ − 3Δ/(p−1) q̇₁ + 2Δ²/((p−1)(p−2)) q̈₁,  c_{m−1} = q₁ − Δ/(p−1) q̇₁,
-        c_m = q₁.
+        c₁ = q₀,  c₂ = q₀ + a/3 q̇₀,  c₃ = q₀ + (a + b)/3 q̇₀ + ab/6 q̈₀,
+        c_{m−2} = q₁ − (a + b)/3 q̇₁ + ab/6 q̈₁,  c_{m−1} = q₁ − a/3 q̇₁,  c_m = q₁,
+
+    which on uniform knots (a = Δ, b = 2Δ) is eq. 3.2.12.
     """
-    spline = SectorSpline(k)
-    delta, p = knot_spacing(spline), ORDER
+    spline = SectorSpline(k, placement)
+    a, b = end_spans(spline)
     rng = np.random.default_rng(200 + k)
     z = rng.uniform(-2.0, 2.0, (spline.n_control, DOF))
     c = spline.reduced_to_control @ z
@@ -99,12 +122,10 @@ def test_reduced_to_control_matches_the_closed_form_of_eq_3_2_12(k):
     q1, dq1, ddq1 = z[-1], z[-2], z[-3]
     tol = dict(rtol=0, atol=1e-12)
     assert_allclose(c[0], q0, **tol)
-    assert_allclose(c[1], q0 + delta / (p - 1) * dq0, **tol)
-    assert_allclose(c[2], q0 + 3 * delta / (p - 1) * dq0
-                    + 2 * delta ** 2 / ((p - 1) * (p - 2)) * ddq0, **tol)
-    assert_allclose(c[-3], q1 - 3 * delta / (p - 1) * dq1
-                    + 2 * delta ** 2 / ((p - 1) * (p - 2)) * ddq1, **tol)
-    assert_allclose(c[-2], q1 - delta / (p - 1) * dq1, **tol)
+    assert_allclose(c[1], q0 + a / 3 * dq0, **tol)
+    assert_allclose(c[2], q0 + (a + b) / 3 * dq0 + a * b / 6 * ddq0, **tol)
+    assert_allclose(c[-3], q1 - (a + b) / 3 * dq1 + a * b / 6 * ddq1, **tol)
+    assert_allclose(c[-2], q1 - a / 3 * dq1, **tol)
     assert_allclose(c[-1], q1, **tol)
 
 
@@ -180,22 +201,17 @@ def test_evaluation_matrix_is_basis_times_hull_points(k):
 # --- initial guess ---------------------------------------------------------------------
 
 @pytest.mark.parametrize('k', INTERIOR_COUNTS)
-def test_initial_interior_is_evenly_spaced_on_the_segment_c3_to_cm2(k):
+def test_initial_interior_follows_the_quintic_through_the_boundary_rows(k):
+    """From rest to rest, the guess is the minimum-jerk motion 10s³ − 15s⁴ + 6s⁵ within
+    what k control points can represent (the error shrinks as k grows)."""
     spline = SectorSpline(k)
-    delta, p = knot_spacing(spline), ORDER
-    rng = np.random.default_rng(600 + k)
-    z_start = rng.uniform(-2.0, 2.0, (3, DOF))          # [q₀, q̇₀, q̈₀]
-    z_end = rng.uniform(-2.0, 2.0, (3, DOF))            # [q̈₁, q̇₁, q₁]
-    interior = spline.initial_interior(z_start, z_end)
-    assert interior.shape == (k, DOF)
-    # c₃ and c_{m−2} from the closed form of eq. 3.2.12, independent of Z.
-    c3 = z_start[0] + 3 * delta / (p - 1) * z_start[1] \
-        + 2 * delta ** 2 / ((p - 1) * (p - 2)) * z_start[2]
-    cm2 = z_end[2] - 3 * delta / (p - 1) * z_end[1] \
-        + 2 * delta ** 2 / ((p - 1) * (p - 2)) * z_end[0]
-    fractions = np.arange(1, k + 1) / (k + 1)
-    expected = c3 + fractions[:, None] * (cm2 - c3)
-    assert_allclose(interior, expected, rtol=0, atol=1e-12)
+    z_start = np.zeros((3, 1))
+    z_end = np.array([[0.0], [0.0], [1.0]])             # [q̈₁, q̇₁, q₁]
+    z = np.concatenate([z_start, spline.initial_interior(z_start, z_end), z_end])
+    s = np.linspace(0.0, 1.0, 101)
+    error = np.abs(spline.evaluation_matrix(s, 0) @ z - (10 * s ** 3 - 15 * s ** 4
+                                                           + 6 * s ** 5)[:, None]).max()
+    assert error <= {0: 0.03, 1: 0.02, 2: 4e-3, 4: 7e-4, 8: 1e-4}[k]
 
 
 def test_initial_interior_leaves_the_boundary_conditions_intact():

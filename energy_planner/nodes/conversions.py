@@ -450,6 +450,7 @@ def plan_to_msg(result: PlanResult, sample_period_s: float,
         msg.waypoint_times_s = trajectory.waypoint_times.tolist()
         msg.interior_control_points = trajectory.spline.n_interior
         msg.spline_coordinates = np.concatenate([z.ravel() for z in trajectory.reduced]).tolist()
+        msg.knots = trajectory.spline.knots.tolist()
         msg.sector_durations_s = trajectory.durations.tolist()
     if result.limits is not None:
         msg.constraints = ConstraintReport(

@@ -52,7 +52,8 @@ def task_hash(problem: TrajectoryProblem) -> str:
 def cache_key(problem: TrajectoryProblem) -> str:
     """``<robot model>/<task>/<objective>/<solver settings>`` for the cost-model cache."""
     options = problem.options
-    settings = {'interior_control_points': options.interior_control_points,
+    settings = {'knots': options.knot_placement,
+                'interior_control_points': options.interior_control_points,
                 'quadrature_points': options.quadrature_points,
                 'smoothing_w': options.smoothing_w, 'hull_refinement': options.hull_refinement,
                 'collision_margin_m': options.collision_margin_m

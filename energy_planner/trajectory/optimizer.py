@@ -1362,9 +1362,11 @@ def _refined_collision_points(optimizer: TrajectoryOptimizer, trajectory: Planne
 
 def _refined_torque_points(optimizer: TrajectoryOptimizer, trajectory: PlannedTrajectory):
     """The torque sample points plus, per sector, the normalized times of the worst
-    violations on a dense grid."""
+    violations on a dense grid that holds the knots: q̈ is piecewise linear, so τ has its
+    kinks, and often its peaks, there."""
     robot = optimizer.robot
-    grid = np.linspace(0.0, 1.0, 401)
+    grid = np.unique(np.round(np.concatenate([np.linspace(0.0, 1.0, 401),
+                                              optimizer.problem.spline.knots]), 12))
     refined = []
     for s, extra in enumerate(optimizer.torque_extra):
         T = trajectory.durations[s]

@@ -32,7 +32,8 @@ from energy_planner.robot import Robot
 from energy_planner.trajectory import ik
 from energy_planner.trajectory.objective import Objective
 from energy_planner.trajectory.quadrature import DEFAULT_POINTS
-from energy_planner.trajectory.spline import BOUNDARY_ROWS, SectorSpline
+from energy_planner.trajectory.spline import (BOUNDARY_ROWS, DEFAULT_KNOT_PLACEMENT,
+                                              KNOT_PLACEMENTS, SectorSpline)
 
 # Free interior control points per sector and joint; chosen by the study in
 # docs/BENCHMARKS.md ("control points").
@@ -128,6 +129,8 @@ class SolverOptions:
         solver: ``sqp``, the product's sequential quadratic programming (``sqp``; the
             duration objective, linear, still by SLSQP: ``optimizer.uses_sqp``), or
             ``slsqp``, NLopt's SLSQP (the thesis's method).
+        knot_placement: ``chebyshev-lobatto``, knots dense at each sector's ends, or
+            ``uniform``, the thesis's (``spline.clamped_knots``).
     """
 
     interior_control_points: int = DEFAULT_INTERIOR_CONTROL_POINTS
@@ -139,6 +142,7 @@ class SolverOptions:
     check_collisions: bool = True
     collision_margin_m: float = DEFAULT_COLLISION_MARGIN_M
     solver: str = DEFAULT_SOLVER
+    knot_placement: str = DEFAULT_KNOT_PLACEMENT
 
     def __post_init__(self):
         if not 1 <= self.interior_control_points <= 64:
@@ -161,6 +165,10 @@ class SolverOptions:
         if self.solver not in SOLVERS:
             raise InvalidRequestError('options.solver', f'must be one of {", ".join(SOLVERS)}, '
                                                         f'got {self.solver!r}')
+        if self.knot_placement not in KNOT_PLACEMENTS:
+            raise InvalidRequestError('options.knot_placement',
+                                      f'must be one of {", ".join(KNOT_PLACEMENTS)}, '
+                                      f'got {self.knot_placement!r}')
 
 
 @dataclass(frozen=True)
@@ -208,7 +216,7 @@ class TrajectoryProblem:
 
     @cached_property
     def spline(self) -> SectorSpline:
-        return SectorSpline(self.options.interior_control_points)
+        return SectorSpline(self.options.interior_control_points, self.options.knot_placement)
 
     @cached_property
     def layout(self) -> 'DecisionLayout':
@@ -484,7 +492,7 @@ class DecisionLayout:
         is the continuation in T of thesis 4.3.3: neighbouring execution times start from
         each other's optimum.
         """
-        problem, dof, b = self.problem, self.dof, BOUNDARY_ROWS
+        problem, b = self.problem, BOUNDARY_ROWS
         if len(reduced) != problem.n_sectors:
             raise ValueError('the warm start has another number of sectors')
         durations = np.asarray(durations, dtype=float)
@@ -513,14 +521,10 @@ class DecisionLayout:
             if len(z) == self.n_reduced:
                 x[block] = z[b:-b].ravel()
             else:   # another number of control points: least squares on the same curve
-                old = SectorSpline(len(z) - 2 * b)
                 s_fit = np.linspace(0.0, 1.0, 4 * self.n_reduced)
+                old = SectorSpline(len(z) - 2 * b, spline.placement)
                 target = old.evaluation_matrix(s_fit, 0) @ z
-                basis = spline.evaluation_matrix(s_fit, 0)
-                ends = np.zeros((self.n_reduced, dof))
-                ends[:b], ends[-b:] = z[:b], z[-b:]
-                x[block] = np.linalg.lstsq(basis[:, b:-b], target - basis @ ends,
-                                           rcond=None)[0].ravel()
+                x[block] = spline.fit_interior(s_fit, target, z[:b], z[-b:]).ravel()
         return x
 
     def _guess_durations(self, estimate: np.ndarray) -> np.ndarray:

@@ -4,7 +4,8 @@ One sector of a trajectory (between two waypoints) is, per joint,
 
     q(t) = q̃(t/T),   q̃(s) = Σ_i c_i B̃_i,p(s),   p = 4 (cubic, C² continuous),     (3.2.15)
 
-on the clamped uniform knot vector of eq. 3.2.10. By eq. 3.2.17 the time derivatives are
+on a clamped knot vector (eq. 3.2.10, with its interior knots at the Chebyshev–Lobatto
+points: ``clamped_knots``). By eq. 3.2.17 the time derivatives are
 
     q̇(t) = q̃'(s) / T,   q̈(t) = q̃''(s) / T²,   q⃛(t) = q̃'''(s) / T³.
 
@@ -34,14 +35,33 @@ from functools import cached_property, lru_cache
 import numpy as np
 
 ORDER = 4            # p: cubic B-splines, so that q̈ is continuous (thesis 3.5)
+KNOT_PLACEMENTS = ('chebyshev-lobatto', 'uniform')    # interior knots, ``clamped_knots``
+DEFAULT_KNOT_PLACEMENT = 'chebyshev-lobatto'
 BOUNDARY_ROWS = 3    # reduced coordinates fixed by each end's (q, q̇, q̈)
 
 
-def clamped_knots(n_control: int, order: int = ORDER) -> np.ndarray:
-    """Clamped uniform knots on [0, 1] (eq. 3.2.10), shape (n_control + order,)."""
+def clamped_knots(n_control: int, order: int = ORDER,
+                  placement: str = DEFAULT_KNOT_PLACEMENT) -> np.ndarray:
+    """Clamped knots on [0, 1], shape (n_control + order,): the p-fold ends of eq. 3.2.10
+    and, between them, the breakpoints u_0 = 0 < u_1 < … < u_n = 1 of its n = m − p + 1
+    knot spans, either uniform (u_i = i/n, the thesis's eq. 3.2.10) or at the
+    Chebyshev–Lobatto points
+
+        u_i = (1 − cos(π i / n)) / 2,
+
+    dense at the sector's ends and sparse in its middle (the default). An energy-optimal
+    motion leaves a waypoint at rest by jumping to its acceleration (or torque) limit and
+    arrives the same way, while q̈ of a cubic spline is continuous and piecewise linear:
+    it needs a knot span to ramp from the boundary's q̈ to the limit, and every such ramp
+    costs. Short spans at the ends make the ramps short with the same number of control
+    points (docs/BENCHMARKS.md, "Knot placement").
+    """
     if n_control < order:
         raise ValueError(f'a clamped B-spline of order {order} needs >= {order} control points')
-    interior = np.linspace(0.0, 1.0, n_control - order + 2)[1:-1]
+    if placement not in KNOT_PLACEMENTS:
+        raise ValueError(f'placement must be one of {", ".join(KNOT_PLACEMENTS)}')
+    i = np.arange(1, n_control - order + 1) / (n_control - order + 1)
+    interior = i if placement == 'uniform' else (1.0 - np.cos(np.pi * i)) / 2.0
     return np.concatenate([np.zeros(order), interior, np.ones(order)])
 
 
@@ -109,13 +129,17 @@ class SectorSpline:
 
     Attributes:
         n_interior: k, the number of free control points; m = k + 6 control points.
+        placement: Of the interior knots (``clamped_knots``).
     """
 
     n_interior: int
+    placement: str = DEFAULT_KNOT_PLACEMENT
 
     def __post_init__(self):
         if self.n_interior < 0:
             raise ValueError('n_interior must be >= 0')
+        if self.placement not in KNOT_PLACEMENTS:
+            raise ValueError(f'placement must be one of {", ".join(KNOT_PLACEMENTS)}')
 
     @property
     def n_control(self) -> int:
@@ -124,7 +148,7 @@ class SectorSpline:
 
     @cached_property
     def knots(self) -> np.ndarray:
-        return clamped_knots(self.n_control)
+        return clamped_knots(self.n_control, placement=self.placement)
 
     @cached_property
     def derivative_maps(self) -> tuple[np.ndarray, ...]:
@@ -184,11 +208,32 @@ class SectorSpline:
         return control
 
     def initial_interior(self, z_start: np.ndarray, z_end: np.ndarray) -> np.ndarray:
-        """Interior control points spaced evenly between c₃ and c_{m−2}: a smooth initial
-        guess that honours the boundary rows. Shapes (3, dof) each → (k, dof)."""
-        z = np.zeros((self.n_control, z_start.shape[1]))
-        z[:BOUNDARY_ROWS], z[-BOUNDARY_ROWS:] = z_start, z_end
-        c = self.reduced_to_control @ z
-        inner = c[BOUNDARY_ROWS - 1], c[-BOUNDARY_ROWS]
-        weights = np.linspace(0.0, 1.0, self.n_interior + 2)[1:-1, None]
-        return (1 - weights) * inner[0] + weights * inner[1]
+        """Interior control points of the guess that follows the quintic meeting the six
+        boundary rows (q, T q̇, T² q̈ at both ends; from rest to rest it is the
+        minimum-jerk motion q₀ + (q₁ − q₀)(10s³ − 15s⁴ + 6s⁵)), by ``fit_interior``.
+        Shapes (3, dof) each → (k, dof)."""
+        b = BOUNDARY_ROWS
+        powers = np.arange(2 * b)
+        # Row r of each end: the r-th derivative of s^j at that end.
+        conditions = np.array([[_falling(j, r) * float(end) ** max(j - r, 0) * (j >= r)
+                                for j in powers] for end in (0, 1) for r in range(b)])
+        values = np.concatenate([z_start, z_end[::-1]])      # z's end rows are reversed
+        coefficients = np.linalg.solve(conditions, values)
+        s = np.linspace(0.0, 1.0, 4 * self.n_control)
+        return self.fit_interior(s, (s[:, None] ** powers) @ coefficients, z_start, z_end)
+
+    def fit_interior(self, s: np.ndarray, q: np.ndarray, z_start: np.ndarray,
+                     z_end: np.ndarray) -> np.ndarray:
+        """The interior control points whose spline, with the boundary rows z_start and
+        z_end, is nearest to the values q at s (least squares); shapes (N,), (N, dof),
+        (3, dof) each → (k, dof)."""
+        b = BOUNDARY_ROWS
+        basis = self.evaluation_matrix(s, 0)
+        ends = np.zeros((self.n_control, q.shape[1]))
+        ends[:b], ends[-b:] = z_start, z_end
+        return np.linalg.lstsq(basis[:, b:-b], q - basis @ ends, rcond=None)[0]
+
+
+def _falling(j: int, r: int) -> float:
+    """j (j − 1) … (j − r + 1): the factor of d^r/ds^r s^j."""
+    return float(np.prod(np.arange(j - r + 1, j + 1))) if r else 1.0

@@ -20,8 +20,10 @@ float64 duration_slope
 
 # The planned B-splines: per sector, its reduced coordinates z (interior_control_points
 # + 6 rows, one column per joint, row-major; see docs/FORMULATION.md), sector after
-# sector; and the sector durations. Feed them to PlanOptions.warm_start_* to start a
-# neighbouring problem from this plan.
+# sector; the clamped knot vector on normalized time [0, 1] that every sector shares; and
+# the sector durations. Feed them to PlanOptions.warm_start_* to start a neighbouring
+# problem from this plan.
 uint32 interior_control_points
 float64[] spline_coordinates
+float64[] knots
 float64[] sector_durations_s
