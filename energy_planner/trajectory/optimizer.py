@@ -30,6 +30,7 @@ violations and the problem re-solved, warm-started, until they hold.
 """
 from __future__ import annotations
 
+import dataclasses
 import logging
 import time
 from dataclasses import dataclass
@@ -40,7 +41,7 @@ import numpy as np
 import pinocchio as pin
 from threadpoolctl import ThreadpoolController
 
-from energy_planner.trajectory import curvature, energy, evaluate, sqp
+from energy_planner.trajectory import curvature, energy, evaluate, sqp, starts
 from energy_planner.trajectory.collision import (Clearance, CollisionGeometry,
                                                  IncrementalDistances)
 from energy_planner.trajectory.curvature import state_jacobians, torque_jacobian
@@ -61,8 +62,6 @@ CONSTRAINT_TOLERANCE = 1e-7
 # Rounds of torque-point refinement after the first solve.
 REFINEMENT_ROUNDS = 4
 REFINEMENT_POINTS = 6
-# Standard deviation of the displacement of interior control points in further starts.
-START_SPREAD_RAD = 0.5
 # Rows whose ratio exceeds 1 − this at the start of a solve enter the working set: torque
 # and position rows near their limit, and the velocity and acceleration hull rows (the
 # optimum pushes many of them to their limits, far from where the initial guess has
@@ -1083,8 +1082,10 @@ def _plan(problem: TrajectoryProblem, *, initial=None,
         problem: The validated problem.
         initial: A decision vector to start from (e.g. ``DecisionLayout.warm_start`` of a
             neighbouring problem's solution), or a list of them, each tried while the
-            budget lasts; by default ``DecisionLayout.initial_guess``. Further starts up to
-            ``options.starts`` perturb the first. Where the solve from a given start
+            budget lasts; by default the plan of the same problem with the durations of
+            ``DecisionLayout.initial_guess`` held, where any is free
+            (``starts.held_durations``), else that guess. Further starts up to
+            ``options.starts`` perturb the first (``starts.perturbed``). Where the solve from a given start
             finds nothing acceptable, the start itself is, if it passes the independent
             check: the optimizer's own rows may find a neighbouring problem's solution
             just outside (on this problem's collision samples) that keeps the margin.
@@ -1108,8 +1109,12 @@ def _plan(problem: TrajectoryProblem, *, initial=None,
         optimizer = TrajectoryOptimizer(problem)
     except _Infeasible as error:
         return finish(Status.INFEASIBLE, str(error), None, 'not started')
+    cold = initial is None
     if initial is None:
-        initials = [problem.layout.initial_guess()]
+        initials = [_held_durations_start(problem, deadline, feedback, cancel, counter)]
+        cold = initials[0] is None
+        if cold:
+            initials = [problem.layout.initial_guess()]
     elif isinstance(initial, np.ndarray) and initial.ndim == 1:
         initials = [initial]
     else:
@@ -1124,12 +1129,12 @@ def _plan(problem: TrajectoryProblem, *, initial=None,
         if start and time.monotonic() >= deadline:
             break
         x_start = initials[start] if start < len(initials) else \
-            _perturbed_start(problem.layout, initials[0], start)
+            starts.perturbed(problem.layout, initials[0], start)
         last = _solve_with_refinement(optimizer, x_start, deadline, feedback, cancel, counter,
-                                      cold=initial is None or start >= len(initials))
+                                      cold=cold or start >= len(initials))
         x, checked, termination = last
         if (checked is None or not _acceptable(problem, checked)) and \
-                initial is not None and start < len(initials):
+                not cold and start < len(initials):
             start_point = _checked_start(optimizer, x_start)
             if start_point is not None and _acceptable(problem, start_point[1]):
                 last = (*start_point, termination)
@@ -1162,6 +1167,32 @@ def _plan(problem: TrajectoryProblem, *, initial=None,
     if status is Status.SUCCESS and termination == 'canceled':
         status, message = Status.CANCELED, 'canceled; the best feasible point so far is attached'
     return finish(status, message, x, termination, checked=checked)
+
+
+def _held_durations_start(problem: TrajectoryProblem, deadline: float, feedback, cancel,
+                          counter) -> np.ndarray | None:
+    """The first start of a problem with free durations (``starts.held_durations``): x of
+    the plan of the same problem with the initial guess's durations held, or None where
+    no duration is free or that plan found nothing acceptable. Its evaluations count
+    and are reported as this problem's (its iterates mapped onto this layout)."""
+    layout = problem.layout
+    held = starts.held_durations(problem, layout.initial_guess())
+    if held is None:
+        return None
+    held = dataclasses.replace(held, options=dataclasses.replace(
+        held.options, time_budget_s=max(deadline - time.monotonic(), 1e-3)))
+
+    def mapped(x_held: np.ndarray) -> np.ndarray:
+        reduced = [held.layout.sector_state(x_held, s)[0] for s in range(held.n_sectors)]
+        return layout.warm_start(reduced, held.layout.durations(x_held))
+
+    def relayed(progress: Progress) -> None:
+        feedback(dataclasses.replace(progress, x=None if progress.x is None
+                                     else mapped(progress.x)))
+
+    result = _plan(held, feedback=relayed if feedback else None, cancel=cancel)
+    counter[0] += result.iterations
+    return mapped(result.decision) if result.success else None
 
 
 def _checked_start(optimizer: TrajectoryOptimizer, x0: np.ndarray):
@@ -1261,20 +1292,6 @@ def _solve_with_refinement(optimizer: TrajectoryOptimizer, x0, deadline, feedbac
             optimizer.collision_points if clear else
             _refined_collision_points(optimizer, checked_best[0]), optimizer.collision)
     return x_best, checked_best, termination
-
-
-def _perturbed_start(layout, x0: np.ndarray, index: int) -> np.ndarray:
-    """Another initial guess, for another basin: the interior control points displaced at
-    random (seeded by ``index``, so plans are reproducible) and free durations scaled."""
-    rng = np.random.default_rng(index)
-    x = x0.copy()
-    for block in layout.interior:
-        x[block] += rng.normal(0.0, START_SPREAD_RAD, block.stop - block.start)
-    for i in layout.duration:
-        if i is not None:
-            x[i] *= rng.uniform(0.7, 1.6)
-    lower, upper = layout.bounds()
-    return np.clip(x, lower, upper)
 
 
 def check(problem: TrajectoryProblem, layout, x: np.ndarray):

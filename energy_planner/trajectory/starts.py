@@ -1,0 +1,53 @@
+"""Initial guesses of a plan beyond ``DecisionLayout.initial_guess``: where its local
+optimum depends on the basin it starts in, other starts reach other optima.
+
+* **Held durations** (``held_durations``): where durations are free, the first
+  iterations trade time against the path's shape before the shape has found its basin,
+  and settle in the nearest one (a short effort plan that keeps the arm stretched, for
+  one). The same problem with the guess's durations given first lets the path find the
+  basin that this much time affords (folding the elbow, say); the free problem then
+  moves the durations from there.
+* **Perturbed** (``perturbed``): the interior control points displaced at random and
+  free durations scaled, seeded by the start's index so that plans are reproducible.
+"""
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+from energy_planner.trajectory.objective import Objective
+from energy_planner.trajectory.problem import DecisionLayout, Duration, TrajectoryProblem
+
+# Standard deviation of the displacement of interior control points in perturbed starts.
+START_SPREAD_RAD = 0.5
+
+
+def held_durations(problem: TrajectoryProblem, x: np.ndarray) -> TrajectoryProblem | None:
+    """``problem`` with every free sector duration held at that of x (interior passing
+    times and the total duration given); None where none is free or the objective is the
+    duration itself. Free waypoint positions, velocities and accelerations stay free."""
+    layout = problem.layout
+    if problem.objective is Objective.TIME or all(i is None for i in layout.duration):
+        return None
+    times = np.concatenate([[0.0], np.cumsum(layout.durations(x))])
+    last = len(problem.waypoints) - 1
+    waypoints = tuple(dataclasses.replace(w, time=float(times[i])) if 0 < i < last else w
+                      for i, w in enumerate(problem.waypoints))
+    return dataclasses.replace(problem, waypoints=waypoints,
+                               duration=Duration.given(float(times[-1])))
+
+
+def perturbed(layout: DecisionLayout, x0: np.ndarray, index: int) -> np.ndarray:
+    """x0 with its interior control points displaced by N(0, START_SPREAD_RAD²) and its
+    free durations scaled by U(0.7, 1.6), from the generator seeded by ``index``, within
+    the bounds."""
+    rng = np.random.default_rng(index)
+    x = x0.copy()
+    for block in layout.interior:
+        x[block] += rng.normal(0.0, START_SPREAD_RAD, block.stop - block.start)
+    for i in layout.duration:
+        if i is not None:
+            x[i] *= rng.uniform(0.7, 1.6)
+    lower, upper = layout.bounds()
+    return np.clip(x, lower, upper)

@@ -1,0 +1,64 @@
+"""Initial guesses beyond the layout's own (``trajectory.starts``)."""
+import numpy as np
+import pytest
+
+from energy_planner.trajectory import starts
+from energy_planner.trajectory.objective import Objective
+from energy_planner.trajectory.optimizer import plan
+from energy_planner.trajectory.problem import Duration, TrajectoryProblem, Waypoint
+
+A = np.array([0.0, -1.8, 1.6, -1.4, -1.57, 0.0])
+B = np.array([1.4, -1.1, 0.9, -1.3, -1.57, 0.8])
+W = np.array([0.7, -1.9, 1.9, -1.6, -1.57, 0.4])
+
+
+def via_problem(robot, objective=Objective.EFFORT, duration=Duration.free()):
+    """A → W → B with W's passing time, velocity and acceleration free."""
+    return TrajectoryProblem(robot, (Waypoint(A), Waypoint(W, velocity=None, acceleration=None),
+                                     Waypoint(B)), objective, duration)
+
+
+def test_held_durations_give_the_passing_times_and_duration_of_x_and_keep_the_rest_free(ur10):
+    problem = via_problem(ur10)
+    x = problem.layout.initial_guess()
+    x[[i for i in problem.layout.duration if i is not None]] = [0.7, 1.1]
+    held = starts.held_durations(problem, x)
+    assert held.duration == Duration.given(1.8)
+    assert held.waypoints[1].time == pytest.approx(0.7)
+    assert held.waypoints[1].velocity is None and held.waypoints[1].acceleration is None
+    assert all(i is None for i in held.layout.duration)
+    np.testing.assert_allclose(held.layout.durations(held.layout.initial_guess()), [0.7, 1.1])
+
+
+def test_nothing_is_held_where_no_duration_is_free_or_time_is_the_objective(ur10):
+    given = TrajectoryProblem(ur10, (Waypoint(A), Waypoint(W, time=1.2), Waypoint(B)),
+                              Objective.EFFORT, Duration.given(3.0))
+    assert starts.held_durations(given, given.layout.initial_guess()) is None
+    split = via_problem(ur10, duration=Duration.given(3.0))     # the via time is free
+    assert starts.held_durations(split, split.layout.initial_guess()).duration == \
+        Duration.given(3.0)
+    fastest = via_problem(ur10, Objective.TIME)
+    assert starts.held_durations(fastest, fastest.layout.initial_guess()) is None
+
+
+def test_a_free_duration_plan_is_no_dearer_than_the_plan_at_the_guess_s_duration(ur10):
+    """Effort from A to B: from the guess itself the free plan settles at a short motion
+    with the arm stretched; the plan at the guess's duration folds the elbow, and the
+    free plan goes on from there."""
+    problem = TrajectoryProblem(ur10, (Waypoint(A), Waypoint(B)), Objective.EFFORT,
+                                Duration.free())
+    held = plan(starts.held_durations(problem, problem.layout.initial_guess()))
+    free = plan(problem)
+    assert held.success and free.success, (held.message, free.message)
+    assert free.cost <= held.cost * (1 + 1e-9)
+
+
+def test_perturbed_starts_are_reproducible_and_within_the_bounds(ur10):
+    problem = via_problem(ur10)
+    layout = problem.layout
+    x0 = layout.initial_guess()
+    first, again, other = (starts.perturbed(layout, x0, i) for i in (1, 1, 2))
+    np.testing.assert_array_equal(first, again)
+    assert not np.array_equal(first, other)
+    lower, upper = layout.bounds()
+    assert np.all(first >= lower) and np.all(first <= upper)
