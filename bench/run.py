@@ -33,8 +33,8 @@ from bench import common  # noqa: E402
 
 # Benchmark sections, in the order they appear in BENCHMARKS.md (later: cost model,
 # scheduler — each a module bench/<name>.py).
-SECTIONS = ('trajectory', 'solvers', 'cost_model', 'scheduler', 'scheduler_milp',
-            'base_placement', 'collision')
+SECTIONS = ('trajectory', 'solvers', 'optimality', 'cost_model', 'scheduler',
+            'scheduler_milp', 'base_placement', 'collision')
 
 DOCS = REPO / 'docs'
 OUTPUT = DOCS / 'BENCHMARKS.md'

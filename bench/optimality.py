@@ -1,0 +1,140 @@
+"""Benchmark of plan quality against the best known optima of the reference problems.
+
+``reference_optima.yaml`` (beside this file, the shared benchmark's ``reference.yaml``)
+holds, per problem of ``problems.yaml``, the best optimum found by direct transcription
+with every limit held at every node (IPOPT from several starts). Per problem, knot
+placement (``SolverOptions.knot_placement``: the thesis's uniform knots and the default
+Chebyshev–Lobatto knots) and number of interior control points k, with every other
+option at its default: the referee's cost, its ratio to the best known optimum, the
+median solve time of ``REPEATS`` plans, and how the plan ended.
+
+``run(out_dir)`` writes ``optimality_benchmark.json`` into ``out_dir`` and returns the
+markdown section for BENCHMARKS.md.
+"""
+from __future__ import annotations
+
+import dataclasses
+import sys
+import time
+from pathlib import Path
+
+if __package__ in (None, ''):        # run as a script: make `bench` importable
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+import yaml
+
+from bench import common
+from energy_planner.problem_file import load_problem_file
+from energy_planner.trajectory.optimizer import plan
+from energy_planner.trajectory.problem import DEFAULT_INTERIOR_CONTROL_POINTS, SolverOptions
+from energy_planner.trajectory.spline import DEFAULT_KNOT_PLACEMENT, KNOT_PLACEMENTS
+
+NAME = 'optimality'
+JSON_NAME = 'optimality_benchmark.json'
+OPTIMA = Path(__file__).resolve().parent / 'reference_optima.yaml'
+CONTROL_POINTS = (5, 8, 12)
+QUICK_CONTROL_POINTS = (5,)
+REPEATS = 3
+QUICK_REPEATS = 1
+RATIO_TARGET = 1.03                  # cost / best known, every problem
+TIME_TARGET_S = 0.5                  # median, every problem
+
+
+def _record(problem_id: str, spec, placement: str, k: int, best: float,
+            repeats: int) -> dict:
+    options = SolverOptions(interior_control_points=k, knot_placement=placement)
+    times, result = [], None
+    for _ in range(repeats):
+        problem = spec.problem(options)
+        started = time.perf_counter()
+        result = plan(problem)
+        times.append(time.perf_counter() - started)
+    return {'problem': problem_id, 'placement': placement, 'k': k,
+            'status': result.status.value, 'termination': result.termination,
+            'cost': result.cost, 'best_known': best, 'ratio': result.cost / best,
+            'duration_s': result.duration, 'solve_time_s': common.summary(times)}
+
+
+def _targets(data: dict) -> list[dict]:
+    default = [r for r in data['records'] if r['placement'] == DEFAULT_KNOT_PLACEMENT
+               and r['k'] == DEFAULT_INTERIOR_CONTROL_POINTS]
+    thesis = {r['problem']: r for r in data['records'] if r['placement'] == 'uniform'
+              and r['k'] == DEFAULT_INTERIOR_CONTROL_POINTS}
+    worst = max(default, key=lambda r: r['ratio'])
+    slowest = max(default, key=lambda r: r['solve_time_s']['median'])
+    dearer = [r['problem'] for r in default if r['cost'] > thesis[r['problem']]['cost']]
+    return [
+        {'name': f'every problem within {RATIO_TARGET - 1:.0%} of its best known optimum '
+                 f'(defaults)', 'passed': worst['ratio'] <= RATIO_TARGET,
+         'detail': f'worst {worst["problem"]} at {worst["ratio"]:.3f}; within: '
+                   f'{sum(r["ratio"] <= RATIO_TARGET for r in default)} of {len(default)}'},
+        {'name': f'every default plan in ≤ {common.ms(TIME_TARGET_S)} ms (median)',
+         'passed': slowest['solve_time_s']['median'] <= TIME_TARGET_S,
+         'detail': f'slowest {slowest["problem"]}, '
+                   f'{common.ms(slowest["solve_time_s"]["median"])} ms'},
+        {'name': 'no default plan dearer than on the thesis\'s uniform knots',
+         'passed': not dearer, 'detail': ', '.join(dearer) or 'none'},
+        {'name': 'every plan held its limits by the independent check',
+         'passed': all(r['status'] == 'success' for r in data['records']),
+         'detail': ', '.join(f'{r["problem"]} {r["placement"]} k={r["k"]}: {r["status"]}'
+                             for r in data['records'] if r['status'] != 'success')
+         or 'all'},
+    ]
+
+
+def markdown(data: dict) -> str:
+    out = ['## Plan quality against the best known optima', '',
+           f'Reproduce: `make bench` (this section alone: `python bench/run.py --only '
+           f'{NAME}`). Problems: `{common.display_path(data["problems_file"])}`; best known '
+           f'optima: `bench/reference_optima.yaml` (direct transcription, every limit held '
+           f'at every node, IPOPT from several starts; local optima, so upper bounds). '
+           f'Figures: `docs/{JSON_NAME}`.', '', common.machine_line(data['machine']), '',
+           f'Default `SolverOptions` but the knot placement and k. Cost: the referee\'s. '
+           f'Solve time: median of {data["repeats"]} plans. Without a best known optimum '
+           f'in the file: {", ".join(data["without_optimum"]) or "none"}.', '',
+           '### Knot placement', '']
+    rows = []
+    for r in data['records']:
+        rows.append((r['problem'], r['placement'], r['k'], r['status'], r['termination'],
+                     common.fmt(r['cost'], 6), common.fmt(r['best_known'], 6),
+                     f'{r["ratio"]:.3f}', f'{r["duration_s"]:.3f}',
+                     common.ms(r['solve_time_s']['median'])))
+    out += [common.table(('problem', 'knots', 'k', 'status', 'termination', 'cost',
+                          'best known', 'ratio', 'T [s]', 'solve [ms]'), rows), '']
+    out += common.targets_markdown(data['targets'])
+    return '\n'.join(out)
+
+
+def run(out_dir: Path, quick: bool = False) -> dict:
+    """Plan every reference problem at every (knot placement, k); write
+    ``optimality_benchmark.json`` into ``out_dir``.
+
+    Returns:
+        {'name', 'markdown', 'targets', 'data'}.
+    """
+    started = time.monotonic()
+    repeats = QUICK_REPEATS if quick else REPEATS
+    optima = yaml.safe_load(OPTIMA.read_text())['reference']
+    specs = load_problem_file(common.problems_path()).problems
+    data = {'quick': quick, 'problems_file': str(common.problems_path()),
+            'machine': common.machine(), 'repeats': repeats, 'records': []}
+    data['without_optimum'] = [pid for pid in specs if pid not in optima]
+    for problem_id, spec in specs.items():
+        if problem_id not in optima:
+            continue
+        for placement in KNOT_PLACEMENTS:
+            for k in QUICK_CONTROL_POINTS if quick else CONTROL_POINTS:
+                record = _record(problem_id.split('-', 1)[0], spec, placement, k,
+                                 optima[problem_id]['cost'], repeats)
+                data['records'].append(record)
+                common.progress(f'  {record["problem"]} {placement} k={k}: '
+                                f'{record["status"]}, {common.fmt(record["cost"], 6)} '
+                                f'({record["ratio"]:.3f} of the best known), '
+                                f'{common.ms(record["solve_time_s"]["median"])} ms')
+    data['targets'] = _targets(data)
+    data['elapsed_s'] = time.monotonic() - started
+    for t in data['targets']:
+        common.progress(f'{"PASS" if t["passed"] else "FAIL"} {t["name"]}: {t["detail"]}')
+    common.write_json(Path(out_dir) / JSON_NAME, data)
+    return {'name': NAME, 'markdown': markdown(data), 'targets': data['targets'],
+            'data': data}
