@@ -33,6 +33,7 @@ NAME = 'optimality'
 JSON_NAME = 'optimality_benchmark.json'
 OPTIMA = Path(__file__).resolve().parent / 'reference_optima.yaml'
 CONTROL_POINTS = (5, 8, 12)
+REFINE_TO = 16                       # max_interior_control_points of the refined rows
 QUICK_CONTROL_POINTS = (5,)
 REPEATS = 3
 QUICK_REPEATS = 1
@@ -41,37 +42,47 @@ TIME_TARGET_S = 0.5                  # median, every problem
 
 
 def _record(problem_id: str, spec, placement: str, k: int, best: float,
-            repeats: int) -> dict:
-    options = SolverOptions(interior_control_points=k, knot_placement=placement)
+            repeats: int, refine_to: int = 0) -> dict:
+    options = SolverOptions(interior_control_points=k, knot_placement=placement,
+                            max_interior_control_points=refine_to)
     times, result = [], None
     for _ in range(repeats):
         problem = spec.problem(options)
         started = time.perf_counter()
         result = plan(problem)
         times.append(time.perf_counter() - started)
-    return {'problem': problem_id, 'placement': placement, 'k': k,
+    return {'problem': problem_id, 'placement': placement, 'k': k, 'refine_to': refine_to,
+            'reached_k': result.trajectory.spline.n_interior if result.trajectory else None,
             'status': result.status.value, 'termination': result.termination,
             'cost': result.cost, 'best_known': best, 'ratio': result.cost / best,
             'duration_s': result.duration, 'solve_time_s': common.summary(times)}
 
 
-def _targets(data: dict) -> list[dict]:
-    default = [r for r in data['records'] if r['placement'] == DEFAULT_KNOT_PLACEMENT
-               and r['k'] == DEFAULT_INTERIOR_CONTROL_POINTS]
-    thesis = {r['problem']: r for r in data['records'] if r['placement'] == 'uniform'
-              and r['k'] == DEFAULT_INTERIOR_CONTROL_POINTS}
-    worst = max(default, key=lambda r: r['ratio'])
-    slowest = max(default, key=lambda r: r['solve_time_s']['median'])
-    dearer = [r['problem'] for r in default if r['cost'] > thesis[r['problem']]['cost']]
+def _quality_targets(rows: list[dict], label: str) -> list[dict]:
+    worst = max(rows, key=lambda r: r['ratio'])
+    slowest = max(rows, key=lambda r: r['solve_time_s']['median'])
     return [
         {'name': f'every problem within {RATIO_TARGET - 1:.0%} of its best known optimum '
-                 f'(defaults)', 'passed': worst['ratio'] <= RATIO_TARGET,
+                 f'({label})', 'passed': worst['ratio'] <= RATIO_TARGET,
          'detail': f'worst {worst["problem"]} at {worst["ratio"]:.3f}; within: '
-                   f'{sum(r["ratio"] <= RATIO_TARGET for r in default)} of {len(default)}'},
-        {'name': f'every default plan in ≤ {common.ms(TIME_TARGET_S)} ms (median)',
+                   f'{sum(r["ratio"] <= RATIO_TARGET for r in rows)} of {len(rows)}'},
+        {'name': f'every plan in ≤ {common.ms(TIME_TARGET_S)} ms (median; {label})',
          'passed': slowest['solve_time_s']['median'] <= TIME_TARGET_S,
          'detail': f'slowest {slowest["problem"]}, '
-                   f'{common.ms(slowest["solve_time_s"]["median"])} ms'},
+                   f'{common.ms(slowest["solve_time_s"]["median"])} ms'}]
+
+
+def _targets(data: dict) -> list[dict]:
+    def rows(placement, k, refine_to=0):
+        return [r for r in data['records'] if r['placement'] == placement and r['k'] == k
+                and r['refine_to'] == refine_to]
+
+    default = rows(DEFAULT_KNOT_PLACEMENT, DEFAULT_INTERIOR_CONTROL_POINTS)
+    thesis = {r['problem']: r for r in rows('uniform', DEFAULT_INTERIOR_CONTROL_POINTS)}
+    dearer = [r['problem'] for r in default if r['cost'] > thesis[r['problem']]['cost']]
+    refined = rows(DEFAULT_KNOT_PLACEMENT, DEFAULT_INTERIOR_CONTROL_POINTS, REFINE_TO)
+    return _quality_targets(default, 'defaults') + (
+        _quality_targets(refined, f'refined up to k = {REFINE_TO}') if refined else []) + [
         {'name': 'no default plan dearer than on the thesis\'s uniform knots',
          'passed': not dearer, 'detail': ', '.join(dearer) or 'none'},
         {'name': 'every plan held its limits by the independent check',
@@ -89,13 +100,17 @@ def markdown(data: dict) -> str:
            f'optima: `bench/reference_optima.yaml` (direct transcription, every limit held '
            f'at every node, IPOPT from several starts; local optima, so upper bounds). '
            f'Figures: `docs/{JSON_NAME}`.', '', common.machine_line(data['machine']), '',
-           f'Default `SolverOptions` but the knot placement and k. Cost: the referee\'s. '
+           f'Default `SolverOptions` but the knot placement, k and, in the rows "k → '
+           f'reached (≤ top)", the refinement (`max_interior_control_points` = top, '
+           f'`trajectory/resolution.py`). Cost: the referee\'s. '
            f'Solve time: median of {data["repeats"]} plans. Without a best known optimum '
            f'in the file: {", ".join(data["without_optimum"]) or "none"}.', '',
            '### Knot placement', '']
     rows = []
     for r in data['records']:
-        rows.append((r['problem'], r['placement'], r['k'], r['status'], r['termination'],
+        rows.append((r['problem'], r['placement'],
+                     f'{r["k"]} → {r["reached_k"]} (≤ {r["refine_to"]})' if r['refine_to']
+                     else r['k'], r['status'], r['termination'],
                      common.fmt(r['cost'], 6), common.fmt(r['best_known'], 6),
                      f'{r["ratio"]:.3f}', f'{r["duration_s"]:.3f}',
                      common.ms(r['solve_time_s']['median'])))
@@ -106,7 +121,8 @@ def markdown(data: dict) -> str:
 
 
 def run(out_dir: Path, quick: bool = False) -> dict:
-    """Plan every reference problem at every (knot placement, k); write
+    """Plan every reference problem at every (knot placement, k), and refined from the
+    defaults up to k = REFINE_TO; write
     ``optimality_benchmark.json`` into ``out_dir``.
 
     Returns:
@@ -122,15 +138,17 @@ def run(out_dir: Path, quick: bool = False) -> dict:
     for problem_id, spec in specs.items():
         if problem_id not in optima:
             continue
-        for placement in KNOT_PLACEMENTS:
-            for k in QUICK_CONTROL_POINTS if quick else CONTROL_POINTS:
-                record = _record(problem_id.split('-', 1)[0], spec, placement, k,
-                                 optima[problem_id]['cost'], repeats)
-                data['records'].append(record)
-                common.progress(f'  {record["problem"]} {placement} k={k}: '
-                                f'{record["status"]}, {common.fmt(record["cost"], 6)} '
-                                f'({record["ratio"]:.3f} of the best known), '
-                                f'{common.ms(record["solve_time_s"]["median"])} ms')
+        settings = [(placement, k, 0) for placement in KNOT_PLACEMENTS
+                    for k in (QUICK_CONTROL_POINTS if quick else CONTROL_POINTS)]
+        settings.append((DEFAULT_KNOT_PLACEMENT, DEFAULT_INTERIOR_CONTROL_POINTS, REFINE_TO))
+        for placement, k, refine_to in settings:
+            record = _record(problem_id.split('-', 1)[0], spec, placement, k,
+                             optima[problem_id]['cost'], repeats, refine_to)
+            data['records'].append(record)
+            common.progress(f'  {record["problem"]} {placement} k={k} → '
+                            f'{record["reached_k"]}: {record["status"]}, '
+                            f'{common.fmt(record["cost"], 6)} ({record["ratio"]:.3f} of the '
+                            f'best known), {common.ms(record["solve_time_s"]["median"])} ms')
     data['targets'] = _targets(data)
     data['elapsed_s'] = time.monotonic() - started
     for t in data['targets']:

@@ -30,11 +30,15 @@ def test_problem_round_trip(ur10, objective, duration):
         robot, (Waypoint(A, velocity=None), Waypoint(None, None, 0.0, time=1.2,
                                                      position_guess=W),
                 Waypoint(B, acceleration=0.5 * np.ones(6))),
-        objective, duration, SolverOptions(interior_control_points=5, quadrature_points=17))
+        objective, duration, SolverOptions(interior_control_points=5, quadrature_points=17,
+                                           max_interior_control_points=9,
+                                           refinement_tolerance=0.02))
     msg = conversions.problem_to_msg(problem)
     back = conversions.plan_request_from_msg(msg, {'ur10': ur10}, DEFAULTS).problem
     assert back.objective is objective and back.duration == duration
     assert back.options.interior_control_points == 5 and back.options.quadrature_points == 17
+    assert back.options.max_interior_control_points == 9
+    assert back.options.refinement_tolerance == 0.02
     assert back.robot.model_hash == robot.model_hash
     for mine, theirs in zip(problem.waypoints, back.waypoints):
         for field in ('position', 'velocity', 'acceleration', 'position_guess'):

@@ -47,13 +47,19 @@ def add_problem_arguments(parser: argparse.ArgumentParser, id_help: str) -> None
 
 
 def add_solver_arguments(parser: argparse.ArgumentParser, budget_help: str) -> None:
-    """``--control-points``, ``--quadrature-points``, ``--time-budget`` and ``--solver``,
+    """``--control-points``, ``--max-control-points``, ``--quadrature-points``,
+    ``--time-budget`` and ``--solver``,
     defaulting to ``SolverOptions``'s; ``solver_options`` reads them."""
     defaults = SolverOptions()
     parser.add_argument('--control-points', type=int,
                         default=defaults.interior_control_points, metavar='K',
                         help='free interior control points per sector and joint '
                              '(default %(default)s)')
+    parser.add_argument('--max-control-points', type=int,
+                        default=defaults.max_interior_control_points, metavar='K',
+                        help='refine the splines up to K control points while the cost '
+                             'falls by 1%% or more per step (default %(default)s: no '
+                             'refinement)')
     parser.add_argument('--quadrature-points', type=int, default=defaults.quadrature_points,
                         metavar='N', help='Gauss-Legendre points per sector '
                                           '(default %(default)s)')
@@ -71,6 +77,7 @@ def solver_options(args) -> SolverOptions:
         InvalidRequestError: one is out of range (named).
     """
     return SolverOptions(interior_control_points=args.control_points,
+                         max_interior_control_points=args.max_control_points,
                          quadrature_points=args.quadrature_points,
                          time_budget_s=args.time_budget, solver=args.solver)
 

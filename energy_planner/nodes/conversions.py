@@ -343,7 +343,8 @@ def _positive(value: float, field: str) -> float:
 
 def _options_from_msg(msg, defaults: RequestDefaults) -> tuple[SolverOptions, float]:
     base = defaults.options
-    for field in ('sample_period_s', 'time_budget_s', 'collision_margin_m'):
+    for field in ('sample_period_s', 'time_budget_s', 'collision_margin_m',
+                  'refinement_tolerance'):
         value = getattr(msg, field)
         if not math.isfinite(value) or value < 0:
             raise InvalidRequestError(f'options.{field}', f'must be finite and >= 0, got {value}')
@@ -355,6 +356,9 @@ def _options_from_msg(msg, defaults: RequestDefaults) -> tuple[SolverOptions, fl
             interior_control_points=msg.interior_control_points or base.interior_control_points,
             quadrature_points=msg.quadrature_points or base.quadrature_points,
             hull_refinement=msg.hull_refinement or base.hull_refinement,
+            max_interior_control_points=msg.max_interior_control_points
+            or base.max_interior_control_points,
+            refinement_tolerance=msg.refinement_tolerance or base.refinement_tolerance,
             time_budget_s=msg.time_budget_s or base.time_budget_s,
             check_collisions=_COLLISIONS[msg.collisions]
             if msg.collisions != PlanOptionsMsg.COLLISIONS_DEFAULT else base.check_collisions,
@@ -401,6 +405,8 @@ def problem_to_msg(problem: TrajectoryProblem, robot_id: str | None = None) -> P
     msg.options.interior_control_points = options.interior_control_points
     msg.options.quadrature_points = options.quadrature_points
     msg.options.hull_refinement = options.hull_refinement
+    msg.options.max_interior_control_points = options.max_interior_control_points
+    msg.options.refinement_tolerance = float(options.refinement_tolerance)
     msg.options.time_budget_s = float(options.time_budget_s)
     msg.options.collisions = PlanOptionsMsg.COLLISIONS_ON if options.check_collisions else \
         PlanOptionsMsg.COLLISIONS_OFF

@@ -60,6 +60,10 @@ class TrajectoryServiceNode(Node):
         self.declare_parameter('interior_control_points', defaults.interior_control_points,
                                ParameterDescriptor(description='Default free control points '
                                                                'per sector and joint'))
+        self.declare_parameter('max_interior_control_points',
+                               defaults.max_interior_control_points, ParameterDescriptor(
+                                   description='Default refinement: up to this many control '
+                                               'points while the cost falls (0: none)'))
         self.declare_parameter('quadrature_points', defaults.quadrature_points,
                                ParameterDescriptor(description='Default Gauss-Legendre points '
                                                                'per sector'))
@@ -89,6 +93,8 @@ class TrajectoryServiceNode(Node):
         with runtime.parameters():
             options = SolverOptions(
                 interior_control_points=self.get_parameter('interior_control_points').value,
+                max_interior_control_points=self.get_parameter(
+                    'max_interior_control_points').value,
                 quadrature_points=self.get_parameter('quadrature_points').value,
                 time_budget_s=self.get_parameter('time_budget_s').value,
                 starts=self.get_parameter('starts').value,

@@ -54,6 +54,8 @@ def cache_key(problem: TrajectoryProblem) -> str:
     options = problem.options
     settings = {'knots': options.knot_placement,
                 'interior_control_points': options.interior_control_points,
+                'max_interior_control_points': options.max_interior_control_points,
+                'refinement_tolerance': options.refinement_tolerance,
                 'quadrature_points': options.quadrature_points,
                 'smoothing_w': options.smoothing_w, 'hull_refinement': options.hull_refinement,
                 'collision_margin_m': options.collision_margin_m

@@ -41,7 +41,7 @@ import numpy as np
 import pinocchio as pin
 from threadpoolctl import ThreadpoolController
 
-from energy_planner.trajectory import curvature, energy, evaluate, sqp, starts
+from energy_planner.trajectory import curvature, energy, evaluate, resolution, sqp, starts
 from energy_planner.trajectory.collision import (Clearance, CollisionGeometry,
                                                  IncrementalDistances)
 from energy_planner.trajectory.curvature import state_jacobians, torque_jacobian
@@ -1062,12 +1062,23 @@ def plan(problem: TrajectoryProblem, *, initial=None,
          feedback: Callable[[Progress], None] | None = None,
          cancel: Callable[[], bool] | None = None) -> PlanResult:
     """Solve an energy-optimal point-to-point problem (``_plan``, whose arguments and
-    result these are), with the BLAS of numpy held to one thread: the matrices of a plan
+    result these are), refined where ``options.max_interior_control_points`` asks
+    (``resolution.refined``; the refined rungs report no iterates to ``feedback``), with
+    the BLAS of numpy held to one thread: the matrices of a plan
     are small (at most a few thousand rows by a hundred columns), so that threads cost
     more than they save, and on a loaded machine a thread that waits for a core stalls
     every product; each solver process of the product has a core of its own."""
     with _THREADPOOLS.limit(limits=1, user_api='blas'):
-        return _plan(problem, initial=initial, feedback=feedback, cancel=cancel)
+        started = time.monotonic()
+        first = _plan(problem, initial=initial, feedback=feedback, cancel=cancel)
+
+        def relayed(progress: Progress) -> None:     # another layout: no iterate
+            feedback(dataclasses.replace(progress, x=None))
+
+        return resolution.refined(
+            problem, first, lambda rung, x: _plan(rung, initial=x,
+                                                  feedback=relayed if feedback else None,
+                                                  cancel=cancel), started)
 
 
 _THREADPOOLS = ThreadpoolController()

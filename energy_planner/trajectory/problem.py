@@ -38,6 +38,7 @@ from energy_planner.trajectory.spline import (BOUNDARY_ROWS, DEFAULT_KNOT_PLACEM
 # Free interior control points per sector and joint; chosen by the study in
 # docs/BENCHMARKS.md ("control points").
 DEFAULT_INTERIOR_CONTROL_POINTS = 5
+DEFAULT_REFINEMENT_TOLERANCE = 0.01
 DEFAULT_HULL_REFINEMENT = 2
 MIN_SECTOR_DURATION_S = 0.01
 MAX_SECTOR_DURATION_S = 1000.0
@@ -131,6 +132,11 @@ class SolverOptions:
             ``slsqp``, NLopt's SLSQP (the thesis's method).
         knot_placement: ``chebyshev-lobatto``, knots dense at each sector's ends, or
             ``uniform``, the thesis's (``spline.clamped_knots``).
+        max_interior_control_points: Refine the plan's splines up to this many interior
+            control points while the cost improves by ``refinement_tolerance`` or more
+            per rung (``resolution``); 0 (the default) or k: no refinement.
+        refinement_tolerance: Relative cost improvement of a rung below which the
+            refinement stops, in (0, 1).
     """
 
     interior_control_points: int = DEFAULT_INTERIOR_CONTROL_POINTS
@@ -143,6 +149,8 @@ class SolverOptions:
     collision_margin_m: float = DEFAULT_COLLISION_MARGIN_M
     solver: str = DEFAULT_SOLVER
     knot_placement: str = DEFAULT_KNOT_PLACEMENT
+    max_interior_control_points: int = 0
+    refinement_tolerance: float = DEFAULT_REFINEMENT_TOLERANCE
 
     def __post_init__(self):
         if not 1 <= self.interior_control_points <= 64:
@@ -165,6 +173,15 @@ class SolverOptions:
         if self.solver not in SOLVERS:
             raise InvalidRequestError('options.solver', f'must be one of {", ".join(SOLVERS)}, '
                                                         f'got {self.solver!r}')
+        if not (self.max_interior_control_points == 0 or
+                self.interior_control_points <= self.max_interior_control_points <= 64):
+            raise InvalidRequestError('options.max_interior_control_points',
+                                      'must be 0 (no refinement) or in '
+                                      f'{self.interior_control_points}..64 (at least '
+                                      f'interior_control_points)')
+        if not (np.isfinite(self.refinement_tolerance) and
+                0.0 < self.refinement_tolerance < 1.0):
+            raise InvalidRequestError('options.refinement_tolerance', 'must be in (0, 1)')
         if self.knot_placement not in KNOT_PLACEMENTS:
             raise InvalidRequestError('options.knot_placement',
                                       f'must be one of {", ".join(KNOT_PLACEMENTS)}, '

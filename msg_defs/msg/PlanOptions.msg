@@ -3,6 +3,9 @@
 uint32 interior_control_points   # free B-spline control points per sector and joint
 uint32 quadrature_points         # Gauss-Legendre points per sector
 uint32 hull_refinement           # refinement of the convex-hull limits (SolverOptions)
+uint32 max_interior_control_points  # refine the splines up to this k while the cost falls
+                                    # (equal to interior_control_points: no refinement)
+float64 refinement_tolerance     # relative cost improvement per refinement that goes on
 float64 sample_period_s          # period of the returned JointTrajectory points [s]
 float64 time_budget_s            # wall-clock budget of the solve [s]
 bool skip_baseline               # do not compute the Ruckig time-optimal baseline

@@ -1,0 +1,79 @@
+"""Resolution where it pays: refining a plan's B-splines until its cost settles.
+
+An optimum that rides its limits and switches between them (effort plans do, and energy
+plans where they accelerate from rest) costs less with every knot span: a cubic spline
+spends one on every switch, so the cost falls as the spans shorten (docs/BENCHMARKS.md,
+"Plan quality against the best known optima"). The ladder
+
+    k₀ = interior_control_points,   k_{i+1} = min(k_i + ⌈k_i / 2⌉, k_max)
+
+solves at k₀, then at every next rung warm-started from the last plan by least squares on
+the same curve (``DecisionLayout.warm_start``), and stops where a rung improves the cost by
+less than ``refinement_tolerance`` (relative), or at k_max = ``max_interior_control_points``.
+Every rung keeps at least 2k + 4 Gauss–Legendre points (two per knot span and more), and
+the plan returned is the cheapest that held every limit.
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+from typing import Callable
+
+from energy_planner.trajectory.problem import TrajectoryProblem
+from energy_planner.trajectory.result import PlanResult
+
+
+def ladder(k: int, k_max: int) -> list[int]:
+    """The rungs k₀ = k < k₁ < … ≤ k_max (just [k] where k_max ≤ k)."""
+    rungs = [k]
+    while rungs[-1] < k_max:
+        rungs.append(min(rungs[-1] + math.ceil(rungs[-1] / 2), k_max))
+    return rungs
+
+
+def at_rung(problem: TrajectoryProblem, k: int, budget_s: float) -> TrajectoryProblem:
+    """``problem`` with k interior control points, at least 2k + 4 quadrature points and
+    the wall-clock budget that is left."""
+    options = problem.options
+    return dataclasses.replace(problem, options=dataclasses.replace(
+        options, interior_control_points=k, time_budget_s=budget_s,
+        quadrature_points=max(options.quadrature_points, 2 * k + 4)))
+
+
+def refined(problem: TrajectoryProblem, first: PlanResult,
+            plan_at: Callable[[TrajectoryProblem, object], PlanResult],
+            started: float) -> PlanResult:
+    """The plan of ``problem`` refined from its first plan ``first`` along the ladder.
+
+    Args:
+        plan_at: Plans a problem from an initial decision vector.
+        started: ``time.monotonic()`` when the first plan began: every rung shares the
+            problem's time budget.
+
+    Returns:
+        The cheapest successful plan of the rungs solved (``first`` where it did not
+        succeed or the ladder has one rung), with the evaluations and solve time of all.
+    """
+    options = problem.options
+    best, iterations = first, first.iterations
+    if first.success:
+        for k in ladder(options.interior_control_points,
+                        options.max_interior_control_points)[1:]:
+            left = options.time_budget_s - (time.monotonic() - started)
+            if left <= 0:
+                break
+            rung = at_rung(problem, k, left)
+            trajectory = best.trajectory
+            result = plan_at(rung, rung.layout.warm_start(trajectory.reduced,
+                                                          trajectory.durations))
+            iterations += result.iterations
+            if not result.success:
+                break
+            improvement = (best.cost - result.cost) / abs(best.cost)
+            if result.cost < best.cost:
+                best = result
+            if improvement < options.refinement_tolerance:
+                break
+    return dataclasses.replace(best, iterations=iterations,
+                               solve_time_s=time.monotonic() - started)

@@ -1,0 +1,61 @@
+"""Refinement of a plan's splines until its cost settles (``trajectory.resolution``)."""
+import numpy as np
+import pytest
+
+from energy_planner.errors import InvalidRequestError
+from energy_planner.trajectory import resolution
+from energy_planner.trajectory.objective import Objective
+from energy_planner.trajectory.optimizer import plan
+from energy_planner.trajectory.problem import Duration, SolverOptions, TrajectoryProblem, Waypoint
+
+A = np.array([0.0, -1.8, 1.6, -1.4, -1.57, 0.0])
+B = np.array([1.4, -1.1, 0.9, -1.3, -1.57, 0.8])
+
+
+def effort_problem(robot, **options):
+    return TrajectoryProblem(robot, (Waypoint(A), Waypoint(B)), Objective.EFFORT,
+                             Duration.given(2.0), SolverOptions(time_budget_s=60.0, **options))
+
+
+def test_the_ladder_grows_by_half_up_to_its_top():
+    assert resolution.ladder(5, 16) == [5, 8, 12, 16]
+    assert resolution.ladder(4, 9) == [4, 6, 9]
+    assert resolution.ladder(5, 5) == resolution.ladder(5, 0) == [5]
+
+
+def test_a_rung_keeps_two_quadrature_points_per_knot_span_and_the_budget_left(ur10):
+    rung = resolution.at_rung(effort_problem(ur10), 16, 3.5)
+    assert rung.options.interior_control_points == 16
+    assert rung.options.quadrature_points == 36 and rung.options.time_budget_s == 3.5
+    assert resolution.at_rung(effort_problem(ur10), 8, 1.0).options.quadrature_points == 30
+
+
+def test_a_refined_plan_is_cheaper_and_holds_every_limit(ur10):
+    """An effort plan rides its acceleration limits: every rung lowers its cost."""
+    coarse = plan(effort_problem(ur10))
+    fine = plan(effort_problem(ur10, max_interior_control_points=12))
+    assert coarse.success and fine.success, (coarse.message, fine.message)
+    assert fine.trajectory.spline.n_interior == 12
+    assert fine.cost < coarse.cost * (1 - 0.05)
+    assert fine.limits.within(1e-3)
+    assert fine.iterations > coarse.iterations
+
+
+def test_refinement_stops_at_the_first_rung_that_improves_less_than_the_tolerance(ur10):
+    result = plan(effort_problem(ur10, max_interior_control_points=12,
+                                 refinement_tolerance=0.5))
+    assert result.success and result.trajectory.spline.n_interior == 8
+
+
+@pytest.mark.parametrize('options, field', [
+    (dict(interior_control_points=8, max_interior_control_points=6),
+     'options.max_interior_control_points'),
+    (dict(max_interior_control_points=65), 'options.max_interior_control_points'),
+    (dict(refinement_tolerance=0.0), 'options.refinement_tolerance'),
+    (dict(refinement_tolerance=float('nan')), 'options.refinement_tolerance'),
+])
+def test_bad_refinement_options_are_refused_naming_the_field(options, field):
+    with pytest.raises(InvalidRequestError) as error:
+        SolverOptions(**options)
+    assert error.value.field == field
+
