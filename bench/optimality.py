@@ -13,7 +13,7 @@ markdown section for BENCHMARKS.md.
 """
 from __future__ import annotations
 
-import dataclasses
+import math
 import sys
 import time
 from pathlib import Path
@@ -32,6 +32,7 @@ from energy_planner.trajectory.spline import DEFAULT_KNOT_PLACEMENT, KNOT_PLACEM
 NAME = 'optimality'
 JSON_NAME = 'optimality_benchmark.json'
 OPTIMA = Path(__file__).resolve().parent / 'reference_optima.yaml'
+OWN_PROBLEMS = Path(__file__).resolve().parent / 'own_problems.yaml'
 CONTROL_POINTS = (5, 8, 12)
 REFINE_TO = 16                       # max_interior_control_points of the refined rows
 QUICK_CONTROL_POINTS = (5,)
@@ -80,16 +81,20 @@ def _targets(data: dict) -> list[dict]:
     default = rows(DEFAULT_KNOT_PLACEMENT, DEFAULT_INTERIOR_CONTROL_POINTS)
     thesis = {r['problem']: r for r in rows('uniform', DEFAULT_INTERIOR_CONTROL_POINTS)}
     dearer = [r['problem'] for r in default if r['cost'] > thesis[r['problem']]['cost']]
+    own = {(r['problem'], r['placement'], r['refine_to']): r for r in data['own']}
+    dearer += [problem for problem, placement, refine_to in own if placement == 'uniform'
+               and own[(problem, DEFAULT_KNOT_PLACEMENT, 0)]['cost'] >
+               own[(problem, placement, refine_to)]['cost']]
     refined = rows(DEFAULT_KNOT_PLACEMENT, DEFAULT_INTERIOR_CONTROL_POINTS, REFINE_TO)
     return _quality_targets(default, 'defaults') + (
         _quality_targets(refined, f'refined up to k = {REFINE_TO}') if refined else []) + [
         {'name': 'no default plan dearer than on the thesis\'s uniform knots',
          'passed': not dearer, 'detail': ', '.join(dearer) or 'none'},
         {'name': 'every plan held its limits by the independent check',
-         'passed': all(r['status'] == 'success' for r in data['records']),
+         'passed': all(r['status'] == 'success' for r in data['records'] + data['own']),
          'detail': ', '.join(f'{r["problem"]} {r["placement"]} k={r["k"]}: {r["status"]}'
-                             for r in data['records'] if r['status'] != 'success')
-         or 'all'},
+                             for r in data['records'] + data['own']
+                             if r['status'] != 'success') or 'all'},
     ]
 
 
@@ -106,23 +111,55 @@ def markdown(data: dict) -> str:
            f'Solve time: median of {data["repeats"]} plans. Without a best known optimum '
            f'in the file: {", ".join(data["without_optimum"]) or "none"}.', '',
            '### Knot placement', '']
-    rows = []
-    for r in data['records']:
-        rows.append((r['problem'], r['placement'],
-                     f'{r["k"]} → {r["reached_k"]} (≤ {r["refine_to"]})' if r['refine_to']
-                     else r['k'], r['status'], r['termination'],
-                     common.fmt(r['cost'], 6), common.fmt(r['best_known'], 6),
-                     f'{r["ratio"]:.3f}', f'{r["duration_s"]:.3f}',
-                     common.ms(r['solve_time_s']['median'])))
-    out += [common.table(('problem', 'knots', 'k', 'status', 'termination', 'cost',
-                          'best known', 'ratio', 'T [s]', 'solve [ms]'), rows), '']
+    out += [_table(data['records'], 'best known'), '',
+            '### Problems of our own', '',
+            f'`bench/own_problems.yaml`: other poses, durations, payloads and two via '
+            f'points on the same robot. No external method has solved them, so the ratio is '
+            f'to the cheapest plan of this table for the problem (*best found*).', '',
+            _table(data['own'], 'best found'), '']
     out += common.targets_markdown(data['targets'])
     return '\n'.join(out)
 
 
+def _table(records: list[dict], best_name: str) -> str:
+    rows = [(r['problem'], r['placement'],
+             f'{r["k"]} → {r["reached_k"]} (≤ {r["refine_to"]})' if r['refine_to'] else r['k'],
+             r['status'], r['termination'], common.fmt(r['cost'], 6),
+             common.fmt(r['best_known'], 6), f'{r["ratio"]:.3f}', f'{r["duration_s"]:.3f}',
+             common.ms(r['solve_time_s']['median'])) for r in records]
+    return common.table(('problem', 'knots', 'k', 'status', 'termination', 'cost', best_name,
+                         'ratio', 'T [s]', 'solve [ms]'), rows)
+
+
+def _progress(record: dict) -> None:
+    common.progress(f'  {record["problem"]} {record["placement"]} k={record["k"]} → '
+                    f'{record["reached_k"]}: {record["status"]}, '
+                    f'{common.fmt(record["cost"], 6)} ({record["ratio"]:.3f}), '
+                    f'{common.ms(record["solve_time_s"]["median"])} ms')
+
+
+def _own(repeats: int) -> list[dict]:
+    """The problems of our own, uniform and default knots at the default k and refined
+    to REFINE_TO; each ratio to the cheapest of its problem's plans."""
+    records = []
+    for problem_id, spec in load_problem_file(OWN_PROBLEMS).problems.items():
+        mine = [_record(problem_id.split('-', 1)[0], spec, placement, k, math.nan,
+                        repeats, refine_to)
+                for placement, k, refine_to in (
+                    ('uniform', DEFAULT_INTERIOR_CONTROL_POINTS, 0),
+                    (DEFAULT_KNOT_PLACEMENT, DEFAULT_INTERIOR_CONTROL_POINTS, 0),
+                    (DEFAULT_KNOT_PLACEMENT, DEFAULT_INTERIOR_CONTROL_POINTS, REFINE_TO))]
+        best = min(r['cost'] for r in mine if r['status'] == 'success')
+        for r in mine:
+            r['best_known'], r['ratio'] = best, r['cost'] / best
+            _progress(r)
+        records += mine
+    return records
+
+
 def run(out_dir: Path, quick: bool = False) -> dict:
     """Plan every reference problem at every (knot placement, k), and refined from the
-    defaults up to k = REFINE_TO; write
+    defaults up to k = REFINE_TO, then the problems of our own; write
     ``optimality_benchmark.json`` into ``out_dir``.
 
     Returns:
@@ -145,10 +182,8 @@ def run(out_dir: Path, quick: bool = False) -> dict:
             record = _record(problem_id.split('-', 1)[0], spec, placement, k,
                              optima[problem_id]['cost'], repeats, refine_to)
             data['records'].append(record)
-            common.progress(f'  {record["problem"]} {placement} k={k} → '
-                            f'{record["reached_k"]}: {record["status"]}, '
-                            f'{common.fmt(record["cost"], 6)} ({record["ratio"]:.3f} of the '
-                            f'best known), {common.ms(record["solve_time_s"]["median"])} ms')
+            _progress(record)
+    data['own'] = _own(repeats)
     data['targets'] = _targets(data)
     data['elapsed_s'] = time.monotonic() - started
     for t in data['targets']:
