@@ -52,21 +52,20 @@ def inverse_dynamics(pool: pin.ModelPool, q: np.ndarray, qd: np.ndarray,
     return pin.rneaInParallel(1, pool, q.T, qd.T, qdd.T).reshape(q.shape[1], len(q)).T
 
 
-def inverse_dynamics_derivatives(model: pin.Model, data: pin.Data, q: np.ndarray,
-                                 qd: np.ndarray, qdd: np.ndarray) -> DynamicsDerivatives:
-    """τ and ∂τ/∂(q, q̇, q̈) at N points, from q, q̇, q̈ of shape (N, dof)."""
+def inverse_dynamics_derivatives(model: pin.Model, data: pin.Data, pool: pin.ModelPool,
+                                 q: np.ndarray, qd: np.ndarray,
+                                 qdd: np.ndarray) -> DynamicsDerivatives:
+    """τ and ∂τ/∂(q, q̇, q̈) at N points, from q, q̇, q̈ of shape (N, dof): τ by
+    ``inverse_dynamics`` (``pool``), the derivatives point by point into preallocated
+    arrays from the matrices ``computeRNEADerivatives`` returns."""
     n_points, dof = q.shape
-    tau = np.empty((n_points, dof))
     dtau_dq = np.empty((n_points, dof, dof))
     dtau_dqd = np.empty((n_points, dof, dof))
     mass = np.empty((n_points, dof, dof))
-    for n in range(n_points):
-        pin.computeRNEADerivatives(model, data, q[n], qd[n], qdd[n])
-        tau[n] = data.tau
-        dtau_dq[n] = data.dtau_dq
-        dtau_dqd[n] = data.dtau_dv
-        mass[n] = data.M
-    return DynamicsDerivatives(tau, dtau_dq, dtau_dqd, mass)
+    for q_n, qd_n, qdd_n, dq_n, dqd_n, mass_n in zip(q, qd, qdd, dtau_dq, dtau_dqd, mass):
+        dq_n[...], dqd_n[...], mass_n[...] = pin.computeRNEADerivatives(model, data, q_n,
+                                                                        qd_n, qdd_n)
+    return DynamicsDerivatives(inverse_dynamics(pool, q, qd, qdd), dtau_dq, dtau_dqd, mass)
 
 
 def gravity_jacobian(model: pin.Model, data: pin.Data, q: np.ndarray) -> np.ndarray:

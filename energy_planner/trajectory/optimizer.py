@@ -526,7 +526,8 @@ class TrajectoryOptimizer:
             z, T, jac_y = layout.sector_state(x, s)
             a0, a1, a2 = points.basis
             q, qd, qdd = a0 @ z, a1 @ z / T, a2 @ z / T ** 2
-            dyn = inverse_dynamics_derivatives(robot.model, self._pin_data, q, qd, qdd)
+            dyn = inverse_dynamics_derivatives(robot.model, self._pin_data, self._pin_pool,
+                                               q, qd, qdd)
             dynamics.append(dyn)
 
             if problem.objective is Objective.TIME:
@@ -636,7 +637,8 @@ class TrajectoryOptimizer:
             z, T, _ = layout.sector_state(x, s)
             a0, a1, a2 = points.basis
             q, qd, qdd = a0 @ z, a1 @ z / T, a2 @ z / T ** 2
-            dyn = inverse_dynamics_derivatives(robot.model, self._pin_data, q, qd, qdd)
+            dyn = inverse_dynamics_derivatives(robot.model, self._pin_data, self._pin_pool,
+                                               q, qd, qdd)
             d_tau_dg = gravity_jacobian(robot.model, self._pin_data, q)
             columns = np.r_[s * dof:(s + 2) * dof, n_p - 3:n_p]
             if self.problem.objective is not Objective.TIME:
