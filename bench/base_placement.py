@@ -192,13 +192,7 @@ def run(out_dir: Path, quick: bool = False) -> dict:
     common.progress(f'  gradient check: relative difference '
                     f'{data["gradient_check"]["relative_error"]:.2e}')
     data['targets'] = _targets(data)
-    data['elapsed_s'] = time.monotonic() - started
-    for t in data['targets']:
-        common.progress(f'{"PASS" if t["passed"] else "FAIL"} {t["name"]}: {t["detail"]}')
-    text = markdown(data)
-    common.write_json(out_dir / JSON_NAME, data)
-    common.progress(f'base_placement: wrote {out_dir / JSON_NAME} ({data["elapsed_s"]:.0f} s)')
-    return {'name': NAME, 'markdown': text, 'targets': data['targets'], 'data': data}
+    return common.finish_section(NAME, out_dir, JSON_NAME, data, markdown, started)
 
 
 def main(argv=None) -> int:

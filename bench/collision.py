@@ -211,13 +211,7 @@ def run(out_dir: Path, quick: bool = False) -> dict:
     data['evaluation'] = _evaluation_time(*cases[REFERENCE_PROBLEM])
     data['distances'] = _distance_timing()
     data['targets'] = _targets(data)
-    data['elapsed_s'] = time.monotonic() - started
-    for t in data['targets']:
-        common.progress(f'{"PASS" if t["passed"] else "FAIL"} {t["name"]}: {t["detail"]}')
-    common.write_json(out_dir / JSON_NAME, data)
-    common.progress(f'collision: wrote {out_dir / JSON_NAME} ({data["elapsed_s"]:.0f} s)')
-    return {'name': NAME, 'markdown': markdown(data), 'targets': data['targets'],
-            'data': data}
+    return common.finish_section(NAME, out_dir, JSON_NAME, data, markdown, started)
 
 
 def _targets(data) -> list[dict]:

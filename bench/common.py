@@ -135,6 +135,20 @@ def write_json(path: Path, data: dict) -> None:
     path.write_text(json.dumps(jsonable(data), indent=2, allow_nan=False) + '\n')
 
 
+def finish_section(name: str, out_dir: Path, json_name: str, data: dict, markdown,
+                   started: float) -> dict:
+    """The end of a section's ``run``, once ``data['targets']`` is set: its elapsed time
+    into ``data``, a PASS/FAIL line per target, ``data`` written to ``out_dir/json_name``,
+    and the result ``bench/run.py`` takes (``markdown(data)`` the section's text)."""
+    data['elapsed_s'] = time.monotonic() - started
+    for t in data['targets']:
+        progress(f'{"PASS" if t["passed"] else "FAIL"} {t["name"]}: {t["detail"]}')
+    text = markdown(data)
+    write_json(Path(out_dir) / json_name, data)
+    progress(f'{name}: wrote {Path(out_dir) / json_name} ({data["elapsed_s"]:.0f} s)')
+    return {'name': name, 'markdown': text, 'targets': data['targets'], 'data': data}
+
+
 def targets_markdown(targets) -> list[str]:
     """The '### Targets' block of a section: one PASS/FAIL line per target and a count."""
     lines = ['### Targets', '']

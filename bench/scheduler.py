@@ -318,13 +318,7 @@ def run(out_dir: Path, quick: bool = False) -> dict:
     data['robot_study'] = _robot_study(data['cases'], points, repeats)
     data['limits'] = _limits()
     data['targets'] = _targets(data)
-    data['elapsed_s'] = time.monotonic() - started
-    for t in data['targets']:
-        common.progress(f'{"PASS" if t["passed"] else "FAIL"} {t["name"]}: {t["detail"]}')
-    text = markdown(data)
-    common.write_json(out_dir / JSON_NAME, data)
-    common.progress(f'scheduler: wrote {out_dir / JSON_NAME} ({data["elapsed_s"]:.0f} s)')
-    return {'name': NAME, 'markdown': text, 'targets': data['targets'], 'data': data}
+    return common.finish_section(NAME, out_dir, JSON_NAME, data, markdown, started)
 
 
 def main(argv=None) -> int:

@@ -278,13 +278,7 @@ def run(out_dir: Path, quick: bool = False) -> dict:
     common.progress('scheduler_milp: online re-plans of the 12-robot line')
     data['online'] = _online(12, 100)
     data['targets'] = _targets(data)
-    data['elapsed_s'] = time.monotonic() - started
-    for t in data['targets']:
-        common.progress(f'{"PASS" if t["passed"] else "FAIL"} {t["name"]}: {t["detail"]}')
-    text = markdown(data)
-    common.write_json(out_dir / JSON_NAME, data)
-    common.progress(f'scheduler_milp: wrote {out_dir / JSON_NAME} ({data["elapsed_s"]:.0f} s)')
-    return {'name': NAME, 'markdown': text, 'targets': data['targets'], 'data': data}
+    return common.finish_section(NAME, out_dir, JSON_NAME, data, markdown, started)
 
 
 def main(argv=None) -> int:

@@ -305,9 +305,4 @@ def run(out_dir: Path, quick: bool = False) -> dict:
     for name, d in data['loaded'].items():
         d['rel_diff'] = common.relative_difference(d['cost'], idle[name])
     data['targets'] = _targets(data)
-    data['elapsed_s'] = time.monotonic() - started
-    for t in data['targets']:
-        common.progress(f'{"PASS" if t["passed"] else "FAIL"} {t["name"]}: {t["detail"]}')
-    common.write_json(Path(out_dir) / JSON_NAME, data)
-    return {'name': NAME, 'markdown': markdown(data), 'targets': data['targets'],
-            'data': data}
+    return common.finish_section(NAME, out_dir, JSON_NAME, data, markdown, started)
