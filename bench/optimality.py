@@ -35,6 +35,7 @@ OPTIMA = Path(__file__).resolve().parent / 'reference_optima.yaml'
 OWN_PROBLEMS = Path(__file__).resolve().parent / 'own_problems.yaml'
 CONTROL_POINTS = (5, 8, 12)
 REFINE_TO = 16                       # max_interior_control_points of the refined rows
+STARTS = 3                           # options.starts of the rows with more starts
 QUICK_CONTROL_POINTS = (5,)
 REPEATS = 3
 QUICK_REPEATS = 1
@@ -43,9 +44,9 @@ TIME_TARGET_S = 0.5                  # median, every problem
 
 
 def _record(problem_id: str, spec, placement: str, k: int, best: float,
-            repeats: int, refine_to: int = 0) -> dict:
+            repeats: int, refine_to: int = 0, starts: int = 1) -> dict:
     options = SolverOptions(interior_control_points=k, knot_placement=placement,
-                            max_interior_control_points=refine_to)
+                            max_interior_control_points=refine_to, starts=starts)
     times, result = [], None
     for _ in range(repeats):
         problem = spec.problem(options)
@@ -53,6 +54,7 @@ def _record(problem_id: str, spec, placement: str, k: int, best: float,
         result = plan(problem)
         times.append(time.perf_counter() - started)
     return {'problem': problem_id, 'placement': placement, 'k': k, 'refine_to': refine_to,
+            'starts': starts,
             'reached_k': result.trajectory.spline.n_interior if result.trajectory else None,
             'status': result.status.value, 'termination': result.termination,
             'cost': result.cost, 'best_known': best, 'ratio': result.cost / best,
@@ -76,7 +78,7 @@ def _quality_targets(rows: list[dict], label: str) -> list[dict]:
 def _targets(data: dict) -> list[dict]:
     def rows(placement, k, refine_to=0):
         return [r for r in data['records'] if r['placement'] == placement and r['k'] == k
-                and r['refine_to'] == refine_to]
+                and r['refine_to'] == refine_to and r['starts'] == 1]
 
     default = rows(DEFAULT_KNOT_PLACEMENT, DEFAULT_INTERIOR_CONTROL_POINTS)
     thesis = {r['problem']: r for r in rows('uniform', DEFAULT_INTERIOR_CONTROL_POINTS)}
@@ -107,7 +109,9 @@ def markdown(data: dict) -> str:
            f'Figures: `docs/{JSON_NAME}`.', '', common.machine_line(data['machine']), '',
            f'Default `SolverOptions` but the knot placement, k and, in the rows "k → '
            f'reached (≤ top)", the refinement (`max_interior_control_points` = top, '
-           f'`trajectory/resolution.py`). Cost: the referee\'s. '
+           f'`trajectory/resolution.py`), and `starts` (`trajectory/starts.py`: with free '
+           f'durations the held guess, then the guess stretched in each free sector; '
+           f'else random perturbations). Cost: the referee\'s. '
            f'Solve time: median of {data["repeats"]} plans. Without a best known optimum '
            f'in the file: {", ".join(data["without_optimum"]) or "none"}.', '',
            '### Knot placement', '']
@@ -124,16 +128,16 @@ def markdown(data: dict) -> str:
 def _table(records: list[dict], best_name: str) -> str:
     rows = [(r['problem'], r['placement'],
              f'{r["k"]} → {r["reached_k"]} (≤ {r["refine_to"]})' if r['refine_to'] else r['k'],
-             r['status'], r['termination'], common.fmt(r['cost'], 6),
+             r['starts'], r['status'], r['termination'], common.fmt(r['cost'], 6),
              common.fmt(r['best_known'], 6), f'{r["ratio"]:.3f}', f'{r["duration_s"]:.3f}',
              common.ms(r['solve_time_s']['median'])) for r in records]
-    return common.table(('problem', 'knots', 'k', 'status', 'termination', 'cost', best_name,
-                         'ratio', 'T [s]', 'solve [ms]'), rows)
+    return common.table(('problem', 'knots', 'k', 'starts', 'status', 'termination', 'cost',
+                         best_name, 'ratio', 'T [s]', 'solve [ms]'), rows)
 
 
 def _progress(record: dict) -> None:
     common.progress(f'  {record["problem"]} {record["placement"]} k={record["k"]} → '
-                    f'{record["reached_k"]}: {record["status"]}, '
+                    f'{record["reached_k"]}, starts {record["starts"]}: {record["status"]}, '
                     f'{common.fmt(record["cost"], 6)} ({record["ratio"]:.3f}), '
                     f'{common.ms(record["solve_time_s"]["median"])} ms')
 
@@ -175,12 +179,13 @@ def run(out_dir: Path, quick: bool = False) -> dict:
     for problem_id, spec in specs.items():
         if problem_id not in optima:
             continue
-        settings = [(placement, k, 0) for placement in KNOT_PLACEMENTS
+        settings = [(placement, k, 0, 1) for placement in KNOT_PLACEMENTS
                     for k in (QUICK_CONTROL_POINTS if quick else CONTROL_POINTS)]
-        settings.append((DEFAULT_KNOT_PLACEMENT, DEFAULT_INTERIOR_CONTROL_POINTS, REFINE_TO))
-        for placement, k, refine_to in settings:
+        settings += [(DEFAULT_KNOT_PLACEMENT, DEFAULT_INTERIOR_CONTROL_POINTS, REFINE_TO, 1),
+                     (DEFAULT_KNOT_PLACEMENT, DEFAULT_INTERIOR_CONTROL_POINTS, 0, STARTS)]
+        for placement, k, refine_to, n_starts in settings:
             record = _record(problem_id.split('-', 1)[0], spec, placement, k,
-                             optima[problem_id]['cost'], repeats, refine_to)
+                             optima[problem_id]['cost'], repeats, refine_to, n_starts)
             data['records'].append(record)
             _progress(record)
     data['own'] = _own(repeats)

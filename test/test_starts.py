@@ -1,4 +1,6 @@
 """Initial guesses beyond the layout's own (``trajectory.starts``)."""
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -62,3 +64,30 @@ def test_perturbed_starts_are_reproducible_and_within_the_bounds(ur10):
     assert not np.array_equal(first, other)
     lower, upper = layout.bounds()
     assert np.all(first >= lower) and np.all(first <= upper)
+
+
+def test_a_stretched_guess_doubles_one_sector_and_keeps_a_given_total(ur10):
+    problem = via_problem(ur10, duration=Duration.given(3.0))
+    layout = problem.layout
+    guess = layout.initial_guess()
+    d0 = layout.durations(guess)
+    d1 = layout.durations(starts.stretched(layout, guess, 1))
+    assert d1.sum() == pytest.approx(3.0)
+    assert d1[1] / d1[0] == pytest.approx(2.0 * d0[1] / d0[0])
+    free = via_problem(ur10)
+    stretched = starts.stretched(free.layout, free.layout.initial_guess(), 0)
+    np.testing.assert_allclose(free.layout.durations(stretched),
+                               free.layout.durations(free.layout.initial_guess()) * [2.0, 1.0])
+
+
+def test_more_starts_keep_the_cheapest_plan(ur10):
+    """Energy from A through W to B, W's passing time free within a given total: the
+    guess stretched in either sector is tried too, and the best plan kept. Here the
+    stretched guesses find a basin 2 % cheaper (W passed later)."""
+    problem = via_problem(ur10, Objective.ENERGY_LOSS, Duration.given(3.2))
+    one = plan(problem)
+    three = plan(dataclasses.replace(problem, options=dataclasses.replace(problem.options,
+                                                                          starts=3)))
+    assert one.success and three.success
+    assert three.cost < one.cost * (1 - 0.01)
+    assert three.iterations > one.iterations

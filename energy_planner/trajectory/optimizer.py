@@ -1095,13 +1095,15 @@ def _plan(problem: TrajectoryProblem, *, initial=None,
         problem: The validated problem.
         initial: A decision vector to start from (e.g. ``DecisionLayout.warm_start`` of a
             neighbouring problem's solution), or a list of them, each tried while the
-            budget lasts; by default the plan of the same problem with the durations of
-            ``DecisionLayout.initial_guess`` held, where any is free
-            (``starts.held_durations``), else that guess. Further starts up to
-            ``options.starts`` perturb the first (``starts.perturbed``). Where the solve from a given start
-            finds nothing acceptable, the start itself is, if it passes the independent
-            check: the optimizer's own rows may find a neighbouring problem's solution
-            just outside (on this problem's collision samples) that keeps the margin.
+            budget lasts; by default the plans of the same problem with the durations
+            held of ``DecisionLayout.initial_guess`` and, up to ``options.starts``, of that
+            guess stretched in one free sector after another, where any is free
+            (``_held_durations_starts``), else that guess. Further starts up to
+            ``options.starts`` perturb the first (``starts.perturbed``). Where the solve
+            from a given start finds nothing acceptable, the start itself is, if it
+            passes the independent check: the optimizer's own rows may find a
+            neighbouring problem's solution just outside (on this problem's collision
+            samples) that keeps the margin.
         feedback: Called after every objective evaluation.
         cancel: Polled at every evaluation; returning True stops the solve.
 
@@ -1124,8 +1126,8 @@ def _plan(problem: TrajectoryProblem, *, initial=None,
         return finish(Status.INFEASIBLE, str(error), None, 'not started')
     cold = initial is None
     if initial is None:
-        initials = [_held_durations_start(problem, deadline, feedback, cancel, counter)]
-        cold = initials[0] is None
+        initials = _held_durations_starts(problem, deadline, feedback, cancel, counter)
+        cold = not initials
         if cold:
             initials = [problem.layout.initial_guess()]
     elif isinstance(initial, np.ndarray) and initial.ndim == 1:
@@ -1182,30 +1184,40 @@ def _plan(problem: TrajectoryProblem, *, initial=None,
     return finish(status, message, x, termination, checked=checked)
 
 
-def _held_durations_start(problem: TrajectoryProblem, deadline: float, feedback, cancel,
-                          counter) -> np.ndarray | None:
-    """The first start of a problem with free durations (``starts.held_durations``): x of
-    the plan of the same problem with the initial guess's durations held, or None where
-    no duration is free or that plan found nothing acceptable. Its evaluations count
-    and are reported as this problem's (its iterates mapped onto this layout)."""
+def _held_durations_starts(problem: TrajectoryProblem, deadline: float, feedback, cancel,
+                           counter) -> list[np.ndarray]:
+    """The first starts of a problem with free durations (``starts``): x of the plans of
+    the same problem with the durations held of the initial guess and, for the next
+    ``options.starts`` − 1 (at most one per free sector), of the guess stretched in one
+    sector; none where no duration is free. A plan that found nothing acceptable gives no
+    start. Their evaluations count and are reported as this problem's (their iterates
+    mapped onto this layout)."""
     layout = problem.layout
-    held = starts.held_durations(problem, layout.initial_guess())
-    if held is None:
-        return None
-    held = dataclasses.replace(held, options=dataclasses.replace(
-        held.options, time_budget_s=max(deadline - time.monotonic(), 1e-3)))
+    guess = layout.initial_guess()
+    free = [s for s, i in enumerate(layout.duration) if i is not None]
+    guesses = [guess] + [starts.stretched(layout, guess, s)
+                         for s in free[:max(problem.options.starts - 1, 0)]]
+    out = []
+    for x in guesses:
+        held = starts.held_durations(problem, x)
+        if held is None or time.monotonic() >= deadline:
+            break
+        held = dataclasses.replace(held, options=dataclasses.replace(
+            held.options, starts=1, time_budget_s=max(deadline - time.monotonic(), 1e-3)))
 
-    def mapped(x_held: np.ndarray) -> np.ndarray:
-        reduced = [held.layout.sector_state(x_held, s)[0] for s in range(held.n_sectors)]
-        return layout.warm_start(reduced, held.layout.durations(x_held))
+        def mapped(x_held: np.ndarray, held=held) -> np.ndarray:
+            reduced = [held.layout.sector_state(x_held, s)[0] for s in range(held.n_sectors)]
+            return layout.warm_start(reduced, held.layout.durations(x_held))
 
-    def relayed(progress: Progress) -> None:
-        feedback(dataclasses.replace(progress, x=None if progress.x is None
-                                     else mapped(progress.x)))
+        def relayed(progress: Progress, mapped=mapped) -> None:
+            feedback(dataclasses.replace(progress, x=None if progress.x is None
+                                         else mapped(progress.x)))
 
-    result = _plan(held, feedback=relayed if feedback else None, cancel=cancel)
-    counter[0] += result.iterations
-    return mapped(result.decision) if result.success else None
+        result = _plan(held, feedback=relayed if feedback else None, cancel=cancel)
+        counter[0] += result.iterations
+        if result.success:
+            out.append(mapped(result.decision))
+    return out
 
 
 def _checked_start(optimizer: TrajectoryOptimizer, x0: np.ndarray):

@@ -117,7 +117,7 @@ class SolverOptions:
         time_budget_s: Wall-clock limit of one plan.
         smoothing_w: ε of the smooth max(·, 0) in the energy-loss integrands [W].
         starts: Number of initial guesses tried while the budget lasts (the cost landscape
-            has several basins); the best feasible result wins.
+            has several basins; ``trajectory.starts``); the best feasible result wins.
         hull_refinement: Knots inserted per knot span, plus one, before the convex-hull
             bounds on position and velocity are taken (``SectorSpline.hull_matrix``); 1 is
             the plain control polygon of thesis eq. 3.2.9.

@@ -7,8 +7,14 @@ optimum depends on the basin it starts in, other starts reach other optima.
   one). The same problem with the guess's durations given first lets the path find the
   basin that this much time affords (folding the elbow, say); the free problem then
   moves the durations from there.
+* **Stretched** (``stretched``): the guess with one sector's duration doubled before its
+  durations are held (a given total keeps its value, so the others shrink): where
+  passing times are free, the optimum depends on which sector takes the time (P5's
+  C*(T) switches between a via point passed early and late); where only the total is
+  free, a longer motion. These are starts 2 … S + 1 of ``options.starts``.
 * **Perturbed** (``perturbed``): the interior control points displaced at random and
-  free durations scaled, seeded by the start's index so that plans are reproducible.
+  free durations scaled, seeded by the start's index so that plans are reproducible;
+  the starts after those.
 """
 from __future__ import annotations
 
@@ -36,6 +42,15 @@ def held_durations(problem: TrajectoryProblem, x: np.ndarray) -> TrajectoryProbl
                       for i, w in enumerate(problem.waypoints))
     return dataclasses.replace(problem, waypoints=waypoints,
                                duration=Duration.given(float(times[-1])))
+
+
+def stretched(layout: DecisionLayout, x: np.ndarray, sector: int) -> np.ndarray:
+    """x with the duration of ``sector`` doubled, the trajectory uniformly time-scaled per
+    sector (``DecisionLayout.warm_start``: given passing times and total kept)."""
+    reduced = [layout.sector_state(x, s)[0] for s in range(layout.problem.n_sectors)]
+    durations = layout.durations(x)
+    durations[sector] *= 2.0
+    return layout.warm_start(reduced, durations)
 
 
 def perturbed(layout: DecisionLayout, x0: np.ndarray, index: int) -> np.ndarray:
