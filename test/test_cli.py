@@ -401,3 +401,14 @@ def test_plot_rejects_torques_of_the_wrong_shape(tmp_path, ur10):
         plot_trajectory(ur10, SampledTrajectory(t, zeros, zeros, zeros), zeros[:, :3],
                         tmp_path / 'x.png')
     assert not (tmp_path / 'x.png').exists()
+
+
+def test_max_control_points_refines_the_plan_and_the_report_says_how_far(capsys):
+    code, out, _ = _run(capsys, 'plan', 'reference', '--id', PROBLEM, '--time-budget', '60',
+                        '--max-control-points', '8')
+    assert code == 0
+    assert 'spline         8 interior control points per sector and joint, ' \
+           'chebyshev-lobatto knots' in out
+    code, _, err = _run(capsys, 'plan', 'reference', '--id', PROBLEM, '--control-points', '8',
+                        '--max-control-points', '6')
+    assert code == 2 and 'options.max_interior_control_points' in err

@@ -212,6 +212,9 @@ def report(problem_id: str, result, comparison) -> str:
     if result.trajectory is not None:
         times = ', '.join(f'{t:.4g}' for t in result.trajectory.waypoint_times)
         lines.append(f'waypoint times {times} s')
+        spline = result.trajectory.spline
+        lines.append(f'spline         {spline.n_interior} interior control points per sector '
+                     f'and joint, {spline.placement} knots')
     lines.append(f'solve time     {result.solve_time_s:.3f} s, {result.iterations} iterations')
     lines.append(f'termination    {result.termination}')
     if result.limits is not None:
