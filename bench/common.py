@@ -135,6 +135,11 @@ def write_json(path: Path, data: dict) -> None:
     path.write_text(json.dumps(jsonable(data), indent=2, allow_nan=False) + '\n')
 
 
+def reproduce(name: str) -> str:
+    """The opening words of a section: the command that reproduces it."""
+    return f'Reproduce: `make bench` (this section alone: `python bench/run.py --only {name}`).'
+
+
 def finish_section(name: str, out_dir: Path, json_name: str, data: dict, markdown,
                    started: float) -> dict:
     """The end of a section's ``run``, once ``data['targets']`` is set: its elapsed time

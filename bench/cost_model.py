@@ -1084,8 +1084,8 @@ def markdown(data: dict) -> str:
     if quick:
         out += ['> **Quick run** (`--quick`): fewer sweep points and no ROS throughput part — '
                 'a smoke test, not figures to quote.', '']
-    out += [f'Reproduce: `make bench` (this section alone: `python bench/run.py --only '
-            f'{NAME}`). Problems: `{common.display_path(data["problems_file"])}` (each '
+    out += [common.reproduce(NAME) +
+            f' Problems: `{common.display_path(data["problems_file"])}` (each '
             f'problem\'s task: its robot, waypoints and objective; its duration is ignored). '
             f'Figures: `docs/{JSON_NAME}`.', '',
             common.machine_line(data['machine']), '',

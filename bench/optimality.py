@@ -102,8 +102,8 @@ def _targets(data: dict) -> list[dict]:
 
 def markdown(data: dict) -> str:
     out = ['## Plan quality against the best known optima', '',
-           f'Reproduce: `make bench` (this section alone: `python bench/run.py --only '
-           f'{NAME}`). Problems: `{common.display_path(data["problems_file"])}`; best known '
+           common.reproduce(NAME) +
+           f' Problems: `{common.display_path(data["problems_file"])}`; best known '
            f'optima: `bench/reference_optima.yaml` (direct transcription, every limit held '
            f'at every node, IPOPT from several starts; local optima, so upper bounds). '
            f'Figures: `docs/{JSON_NAME}`.', '', common.machine_line(data['machine']), '',

@@ -214,8 +214,7 @@ def markdown(data: dict) -> str:
     if data['quick']:
         out += ['> **Quick run** (`--quick`): one repetition and fewer 3-robot grids — a '
                 'smoke test, not figures to quote.', '']
-    out += [f'Reproduce: `make bench` (this section alone: `python bench/run.py --only '
-            f'{NAME}`). Figures: `docs/{JSON_NAME}`.', '',
+    out += [common.reproduce(NAME) + f' Figures: `docs/{JSON_NAME}`.', '',
             common.machine_line(data['machine']), '',
             f'Synthetic conveyor (seed {SEED}): an object every {CONVEYOR_PERIOD_S:g} s '
             f'(±{CONVEYOR_JITTER_S:g} s), start windows of {WINDOW_S:g} s, robot r\'s '

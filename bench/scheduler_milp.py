@@ -212,8 +212,7 @@ def markdown(data: dict) -> str:
     if data['quick']:
         out += ['> **Quick run** (`--quick`): fewer DP cases — a smoke test, not figures to '
                 'quote.', '']
-    out += [f'Reproduce: `make bench` (this section alone: `python bench/run.py --only '
-            f'{NAME}`). Figures: `docs/{JSON_NAME}`.', '',
+    out += [common.reproduce(NAME) + f' Figures: `docs/{JSON_NAME}`.', '',
             common.machine_line(data['machine']), '',
             'Synthetic convex cost models C(T) = G₁/T³ + G₂/T + G₃·T (no trajectory is '
             'optimized here; `bench/scheduler_milp.py`). The MILP runs single-threaded; '

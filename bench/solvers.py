@@ -232,8 +232,8 @@ def _targets(data: dict) -> list[dict]:
 
 def markdown(data: dict) -> str:
     out = ['## Trajectory solvers: SQP against NLopt\'s SLSQP', '',
-           f'Reproduce: `make bench` (this section alone: `python bench/run.py --only '
-           f'{NAME}`). Problems: `{common.display_path(data["problems_file"])}` (P1–P7, no '
+           common.reproduce(NAME) +
+           f' Problems: `{common.display_path(data["problems_file"])}` (P1–P7, no '
            f'collision model) and `config/problems/ur10_demo.yaml` with the README\'s '
            f'service example (the shipped UR10, collisions checked). Figures: '
            f'`docs/{JSON_NAME}`.', '', common.machine_line(data['machine']), '',

@@ -566,8 +566,8 @@ def markdown(data: dict) -> str:
     if quick:
         out += ['> **Quick run** (`--quick`): fewer repetitions and a shorter control-point '
                 'study — a smoke test, not figures to quote.', '']
-    out += [f'Reproduce: `make bench` (this section alone: `python bench/run.py --only '
-            f'{NAME}`). Problems: `{common.display_path(data["problems_file"])}`. Figures: '
+    out += [common.reproduce(NAME) +
+            f' Problems: `{common.display_path(data["problems_file"])}`. Figures: '
             f'`docs/{JSON_NAME}`.', '',
             common.machine_line(data['machine']), '',
             f'Default `SolverOptions` (k = {data["defaults"]["interior_control_points"]} '
