@@ -76,20 +76,19 @@ def _quality_targets(rows: list[dict], label: str) -> list[dict]:
 
 
 def _targets(data: dict) -> list[dict]:
-    def rows(placement, k, refine_to=0):
-        return [r for r in data['records'] if r['placement'] == placement and r['k'] == k
-                and r['refine_to'] == refine_to and r['starts'] == 1]
+    def rows(records, placement, refine_to=0):
+        """The rows at the default k and one start."""
+        return [r for r in records if r['placement'] == placement and r['starts'] == 1
+                and r['k'] == DEFAULT_INTERIOR_CONTROL_POINTS and r['refine_to'] == refine_to]
 
-    default = rows(DEFAULT_KNOT_PLACEMENT, DEFAULT_INTERIOR_CONTROL_POINTS)
-    thesis = {r['problem']: r for r in rows('uniform', DEFAULT_INTERIOR_CONTROL_POINTS)}
-    dearer = [r['problem'] for r in default if r['cost'] > thesis[r['problem']]['cost']]
-    own = {(r['problem'], r['placement'], r['refine_to']): r for r in data['own']}
-    dearer += [problem for problem, placement, refine_to in own if placement == 'uniform'
-               and own[(problem, DEFAULT_KNOT_PLACEMENT, 0)]['cost'] >
-               own[(problem, placement, refine_to)]['cost']]
-    refined = rows(DEFAULT_KNOT_PLACEMENT, DEFAULT_INTERIOR_CONTROL_POINTS, REFINE_TO)
-    return _quality_targets(default, 'defaults') + (
-        _quality_targets(refined, f'refined up to k = {REFINE_TO}') if refined else []) + [
+    dearer = []
+    for records in (data['records'], data['own']):
+        thesis = {r['problem']: r['cost'] for r in rows(records, 'uniform')}
+        dearer += [r['problem'] for r in rows(records, DEFAULT_KNOT_PLACEMENT)
+                   if r['cost'] > thesis[r['problem']]]
+    return _quality_targets(rows(data['records'], DEFAULT_KNOT_PLACEMENT), 'defaults') + \
+        _quality_targets(rows(data['records'], DEFAULT_KNOT_PLACEMENT, REFINE_TO),
+                         f'refined up to k = {REFINE_TO}') + [
         {'name': 'no default plan dearer than on the thesis\'s uniform knots',
          'passed': not dearer, 'detail': ', '.join(dearer) or 'none'},
         {'name': 'every plan held its limits by the independent check',

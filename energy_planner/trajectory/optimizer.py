@@ -1206,8 +1206,7 @@ def _held_durations_starts(problem: TrajectoryProblem, deadline: float, feedback
             held.options, starts=1, time_budget_s=max(deadline - time.monotonic(), 1e-3)))
 
         def mapped(x_held: np.ndarray, held=held) -> np.ndarray:
-            reduced = [held.layout.sector_state(x_held, s)[0] for s in range(held.n_sectors)]
-            return layout.warm_start(reduced, held.layout.durations(x_held))
+            return layout.warm_start(held.layout.reduced(x_held), held.layout.durations(x_held))
 
         def relayed(progress: Progress, mapped=mapped) -> None:
             feedback(dataclasses.replace(progress, x=None if progress.x is None
@@ -1322,10 +1321,7 @@ def _solve_with_refinement(optimizer: TrajectoryOptimizer, x0, deadline, feedbac
 def check(problem: TrajectoryProblem, layout, x: np.ndarray):
     """The trajectory of x and its independent check: (trajectory, exact cost, limit
     ratios, boundary error) on ``evaluate.REFEREE_SAMPLES`` uniform samples."""
-    trajectory = PlannedTrajectory(problem.spline,
-                                   tuple(layout.sector_state(x, s)[0]
-                                         for s in range(problem.n_sectors)),
-                                   layout.durations(x))
+    trajectory = PlannedTrajectory(problem.spline, layout.reduced(x), layout.durations(x))
     robot = problem.robot
     samples = trajectory.sample(evaluate.uniform_grid(trajectory.duration))
     tau = evaluate.joint_torques(robot, samples.q, samples.qd, samples.qdd)

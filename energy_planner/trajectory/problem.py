@@ -466,6 +466,11 @@ class DecisionLayout:
         jac[b * dof:(m - b) * dof, interior] = np.eye(self.n_interior * dof)
         return z, T, jac
 
+    def reduced(self, x: np.ndarray) -> tuple[np.ndarray, ...]:
+        """z_s of every sector (``sector_state``), each (m, dof): with ``durations(x)``, the
+        trajectory of x, which ``warm_start`` takes."""
+        return tuple(self.sector_state(x, s)[0] for s in range(self.problem.n_sectors))
+
     # --- initial guess and bounds ------------------------------------------------------
 
     def initial_guess(self) -> np.ndarray:

@@ -29,6 +29,7 @@ the convex-hull property (eq. 3.2.9).
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from functools import cached_property, lru_cache
 
@@ -215,7 +216,7 @@ class SectorSpline:
         b = BOUNDARY_ROWS
         powers = np.arange(2 * b)
         # Row r of each end: the r-th derivative of s^j at that end.
-        conditions = np.array([[_falling(j, r) * float(end) ** max(j - r, 0) * (j >= r)
+        conditions = np.array([[math.perm(j, r) * float(end) ** max(j - r, 0)
                                 for j in powers] for end in (0, 1) for r in range(b)])
         values = np.concatenate([z_start, z_end[::-1]])      # z's end rows are reversed
         coefficients = np.linalg.solve(conditions, values)
@@ -232,8 +233,3 @@ class SectorSpline:
         ends = np.zeros((self.n_control, q.shape[1]))
         ends[:b], ends[-b:] = z_start, z_end
         return np.linalg.lstsq(basis[:, b:-b], q - basis @ ends, rcond=None)[0]
-
-
-def _falling(j: int, r: int) -> float:
-    """j (j − 1) … (j − r + 1): the factor of d^r/ds^r s^j."""
-    return float(np.prod(np.arange(j - r + 1, j + 1))) if r else 1.0

@@ -47,10 +47,9 @@ def held_durations(problem: TrajectoryProblem, x: np.ndarray) -> TrajectoryProbl
 def stretched(layout: DecisionLayout, x: np.ndarray, sector: int) -> np.ndarray:
     """x with the duration of ``sector`` doubled, the trajectory uniformly time-scaled per
     sector (``DecisionLayout.warm_start``: given passing times and total kept)."""
-    reduced = [layout.sector_state(x, s)[0] for s in range(layout.problem.n_sectors)]
     durations = layout.durations(x)
     durations[sector] *= 2.0
-    return layout.warm_start(reduced, durations)
+    return layout.warm_start(layout.reduced(x), durations)
 
 
 def perturbed(layout: DecisionLayout, x0: np.ndarray, index: int) -> np.ndarray:
