@@ -259,7 +259,7 @@ class _QuadratureCost:
         self.model = optimizer.robot.model
         self.pool = pin.ModelPool(self.model, 1)
         self.weights = optimizer.quadrature.weights
-        self.basis = [tuple(b[p.quad] for b in p.basis) for p in optimizer.points]
+        self.basis = [tuple(b[p.integrand] for b in p.basis) for p in optimizer.points]
 
     def __call__(self, x: np.ndarray) -> float:
         cost = 0.0

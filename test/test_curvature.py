@@ -49,22 +49,25 @@ def residuals(optimizer, x, frozen=None):
     parts, found = [], []
     for s, (T, qd, qdd, tau) in enumerate(node_states(optimizer, x)):
         points = optimizer.points[s]
-        quad = points.quad
+        integrand = points.integrand
         if frozen is not None:
             T_weight, slope, bend = frozen[s]
         else:
             T_weight, slope, bend = T, None, None
         w = np.repeat(T_weight * weights, optimizer.robot.dof)
         if problem.objective is Objective.EFFORT:
-            parts.append(np.sqrt(2.0 * w) * tau[quad].ravel())
+            parts.append(np.sqrt(2.0 * w) * tau[integrand].ravel())
             found.append((T, None, None))
             continue
-        current = energy.motor_current(motors, tau, qdd)
+        # The integrand's points: the nodes − δ, then the nodes + δ.
+        n = len(weights)
+        current = energy.motor_current(motors, tau, qdd)[integrand]
         delta = energy.RATE_STEP * T
-        rate = (current[points.plus] - current[points.minus]) / (2.0 * delta)
-        i = current[quad]
+        rate = (current[n:] - current[:n]) / (2.0 * delta)
+        i = 0.5 * (current[:n] + current[n:])
+        velocity = 0.5 * (qd[integrand][:n] + qd[integrand][n:])
         power = i * (motors.resistance * i + motors.inductance * rate +
-                     motors.back_emf_constant * motors.gear_ratio * qd[quad])
+                     motors.back_emf_constant * motors.gear_ratio * velocity)
         p = power.ravel()
         if frozen is None:
             eps = problem.options.smoothing_w

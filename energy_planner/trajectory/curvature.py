@@ -59,13 +59,14 @@ def gauss_newton(problem, points, quadrature, layout, x, smoothing_w: float,
     """H of the module docstring at x, shape (len(x), len(x)).
 
     ``points``: per sector the optimizer's evaluation points (``optimizer._SectorPoints``:
-    the quadrature nodes first and, for energy loss, the nodes ∓ δ of the current rate);
+    the integrand's first, for energy loss the nodes ∓ δ of the current rate);
     ``dynamics``: per sector τ and its derivatives at those points, at x;
     ``smoothing_w``: the ε of σ; ``switching``: False leaves out what σ adds (σ' = 1,
     σ'' = 0: the copper loss 2 Σ T w J_iᵀ diag(r) J_i alone)."""
     robot = problem.robot
     dof = robot.dof
     weights = quadrature.weights
+    n = len(weights)
     hessian = np.zeros((layout.size, layout.size))
     for s, sector in enumerate(points):
         z, T, jac_y = layout.sector_state(x, s)
@@ -73,10 +74,7 @@ def gauss_newton(problem, points, quadrature, layout, x, smoothing_w: float,
         reached = np.flatnonzero(np.any(jac_y != 0.0, axis=0))
         jac_y = jac_y[:, reached]
         block = np.ix_(reached, reached)
-        if problem.objective is Objective.EFFORT:
-            rows = sector.quad
-        else:
-            rows = slice(sector.quad.start, sector.plus.stop)
+        rows = sector.integrand
         basis = tuple(a[rows] for a in sector.basis)
         qd, qdd = basis[1] @ z / T, basis[2] @ z / T ** 2
         dyn = dynamics[s].at(rows)
@@ -84,32 +82,32 @@ def gauss_newton(problem, points, quadrature, layout, x, smoothing_w: float,
         states = state_jacobians(basis, z, T, jac_y)
         d_tau = torque_jacobian(dyn, states).reshape(n_points * dof, -1)
         node_weight = T * weights
-        n = len(weights)
         if problem.objective is Objective.EFFORT:
             row_weight = 2.0 * np.repeat(node_weight, dof)
             hessian[block] += (d_tau * row_weight[:, None]).T @ d_tau
             continue
         motors = robot.motors
         g, km = motors.gear_ratio, motors.torque_constant
-        joint = np.tile(np.arange(dof), len(qd))
-        # ∂i/∂x at every point (node, node − δ, node + δ), rows (point, joint).
-        d_current = (d_tau / (g * km)[joint][:, None] +
-                     (motors.rotor_inertia * g / km)[joint][:, None] *
-                     states[2].reshape(n_points * dof, -1))
-        current = energy.motor_current(motors, dyn.tau, qdd)
-        node, minus, plus = slice(0, n * dof), slice(n * dof, 2 * n * dof), \
-            slice(2 * n * dof, 3 * n * dof)
+        joint = np.tile(np.arange(dof), n_points)
+        # ∂i/∂x at the points t − δ (rows 0 … n·dof) and t + δ, rows (point, joint).
+        d_sides = (d_tau / (g * km)[joint][:, None] +
+                   (motors.rotor_inertia * g / km)[joint][:, None] *
+                   states[2].reshape(n_points * dof, -1))
+        sides = energy.motor_current(motors, dyn.tau, qdd)
+        minus, plus = slice(0, n * dof), slice(n * dof, 2 * n * dof)
         delta = energy.RATE_STEP * T
-        i = current[:n]
-        rate = (current[2 * n:] - current[n:2 * n]) / (2.0 * delta)
-        emf = motors.back_emf_constant * g * qd[:n]
+        i = 0.5 * (sides[:n] + sides[n:])
+        rate = (sides[n:] - sides[:n]) / (2.0 * delta)
+        emf = motors.back_emf_constant * g * 0.5 * (qd[:n] + qd[n:])
+        d_current = 0.5 * (d_sides[minus] + d_sides[plus])
         # ι = (i₊ − i₋)/(2δ) with δ = δ̃ T: ∂ι/∂x has the explicit −ι/T at T.
-        d_rate = (d_current[plus] - d_current[minus]) / (2.0 * delta)
+        d_rate = (d_sides[plus] - d_sides[minus]) / (2.0 * delta)
         d_rate -= np.outer(rate.ravel() / T, jac_y[-1])
-        d_velocity = states[1][:n].reshape(n * dof, -1)
+        velocity = states[1].reshape(n_points * dof, -1)
+        d_velocity = 0.5 * (velocity[minus] + velocity[plus])
         power = i * (motors.resistance * i + motors.inductance * rate + emf)
         d_power = ((2.0 * motors.resistance * i + motors.inductance * rate + emf
-                    ).ravel()[:, None] * d_current[node] +
+                    ).ravel()[:, None] * d_current +
                    (motors.inductance * i).ravel()[:, None] * d_rate +
                    (motors.back_emf_constant * g * i).ravel()[:, None] * d_velocity)
         copper = 2.0 * np.tile(motors.resistance, n)
@@ -124,8 +122,8 @@ def gauss_newton(problem, points, quadrature, layout, x, smoothing_w: float,
             slope, bend = _smooth_derivatives(power.ravel(), smoothing_w)
             w = np.repeat(node_weight, dof)
             hessian[block] += (d_power * (w * bend)[:, None]).T @ d_power
-        hessian[block] += (d_current[node] * (np.repeat(node_weight, dof) * slope * copper)[:, None]
-                    ).T @ d_current[node]
+        hessian[block] += (d_current * (np.repeat(node_weight, dof) * slope * copper)[:, None]
+                           ).T @ d_current
     return hessian
 
 

@@ -11,12 +11,14 @@
 σ is a smooth surrogate of max(·, 0), σ(x) = (x + √(x² + ε²)) / 2, which over-estimates
 max(x, 0) by at most ε/2; every cost the product reports is computed with the exact
 max by ``evaluate``. The current rate di/dt needs τ̇; instead of the second-order
-derivatives of the dynamics we take a central difference in time,
+derivatives of the dynamics we take central differences in time at each node t, from
+the recursive inverse dynamics at the two points t ± δ alone,
 
-    di/dt(t) ≈ (i(t + δ) − i(t − δ)) / (2δ),   δ = δ̃ T,
+    i(t) ≈ (i(t − δ) + i(t + δ)) / 2,   di/dt(t) ≈ (i(t + δ) − i(t − δ)) / (2δ),
+    q̇(t) ≈ (q̇(t − δ) + q̇(t + δ)) / 2,   δ = δ̃ T,
 
-with τ at t ± δ from the same recursive inverse dynamics. The error is O(δ²) and the
-gradient of this integrand is exact.
+each with an error O(δ²), so that the dynamics and its derivatives are computed at two
+points per node, not three. The gradient of this integrand is exact.
 """
 from __future__ import annotations
 
@@ -41,21 +43,18 @@ def smooth_positive(x: np.ndarray, epsilon: float) -> tuple[np.ndarray, np.ndarr
 
 @dataclass(frozen=True)
 class IntegrandValue:
-    """E at N points and its partial derivatives, each (N, dof) unless noted.
-
-    ``d_tau_minus`` … ``d_qdd_plus`` refer to the points t ∓ δ of the current rate and are
-    None for integrands that do not need it; ``d_duration`` (N,) is the explicit
-    derivative with respect to the sector duration T (through δ = δ̃ T).
+    """E at the N nodes, (N,), and its partial derivatives with respect to τ, q̇, q̈ at
+    the points the integrand is evaluated at, each (P, dof): the N nodes for effort
+    (P = N), the N points t − δ then the N points t + δ for energy loss (P = 2N).
+    ``d_qd`` and ``d_qdd`` are None where E depends on τ alone; ``d_duration`` (N,) is
+    the explicit derivative with respect to the sector duration T (through δ = δ̃ T), or
+    None.
     """
 
     value: np.ndarray
     d_tau: np.ndarray
     d_qd: np.ndarray | None = None
     d_qdd: np.ndarray | None = None
-    d_tau_minus: np.ndarray | None = None
-    d_qdd_minus: np.ndarray | None = None
-    d_tau_plus: np.ndarray | None = None
-    d_qdd_plus: np.ndarray | None = None
     d_duration: np.ndarray | None = None
 
 
@@ -75,26 +74,29 @@ def motor_current(motors: MotorParameters, tau: np.ndarray, qdd: np.ndarray) -> 
     return (tau / g + motors.rotor_inertia * g * qdd) / motors.torque_constant
 
 
-def energy_loss(motors: MotorParameters, tau, qd, qdd, tau_minus, qdd_minus, tau_plus,
-                qdd_plus, duration: float, *, shared_bus: bool,
-                smoothing: float = DEFAULT_SMOOTHING_W,
+def energy_loss(motors: MotorParameters, tau, qd, qdd, duration: float, *,
+                shared_bus: bool, smoothing: float = DEFAULT_SMOOTHING_W,
                 rate_step: float = RATE_STEP) -> IntegrandValue:
-    """The (smoothed) electrical power drawn by the motors at N points.
+    """The (smoothed) electrical power drawn by the motors at N nodes.
 
     Args:
-        tau, qd, qdd: At the points t, shape (N, dof).
-        tau_minus, qdd_minus, tau_plus, qdd_plus: At t − δ and t + δ.
+        tau, qd, qdd: At the N points t − δ, then the N points t + δ: shape (2N, dof).
         duration: T of the sector, so that δ = rate_step · T.
         shared_bus: Apply σ to the sum over joints instead of to every joint.
+
+    With a = ∂P/∂i = 2 r i + l di/dt + kg G q̇ and b = ∂P/∂(di/dt) = l i, the power at
+    a node depends on the currents at t ∓ δ through ∂P/∂i(t ∓ δ) = a/2 ∓ b/(2δ), and on
+    q̇ there through kg G i / 2.
     """
+    n = len(tau) // 2
     g, km = motors.gear_ratio, motors.torque_constant
     di_dtau = 1.0 / (g * km)
     di_dqdd = motors.rotor_inertia * g / km
     delta = rate_step * duration
-    current = motor_current(motors, tau, qdd)
-    rate = (motor_current(motors, tau_plus, qdd_plus) -
-            motor_current(motors, tau_minus, qdd_minus)) / (2.0 * delta)
-    emf = motors.back_emf_constant * g * qd
+    sides = motor_current(motors, tau, qdd)
+    current = 0.5 * (sides[:n] + sides[n:])
+    rate = (sides[n:] - sides[:n]) / (2.0 * delta)
+    emf = motors.back_emf_constant * g * 0.5 * (qd[:n] + qd[n:])
     power = current * (motors.resistance * current + motors.inductance * rate + emf)
 
     if shared_bus:
@@ -103,18 +105,16 @@ def energy_loss(motors: MotorParameters, tau, qd, qdd, tau_minus, qdd_minus, tau
     else:
         positive, slope = smooth_positive(power, smoothing)
         value = positive.sum(axis=1)
-    # ∂P/∂i, ∂P/∂(di/dt), ∂P/∂q̇, scaled by σ'.
+    # σ' ∂P/∂i and σ' ∂P/∂(di/dt) at the nodes, then ∂/∂i at t − δ and t + δ.
     d_current = slope * (2.0 * motors.resistance * current + motors.inductance * rate + emf)
     d_rate = slope * motors.inductance * current
-    d_rate_side = d_rate / (2.0 * delta)        # ∂/∂i(t+δ); the negative for i(t−δ)
+    d_sides = np.concatenate([0.5 * d_current - d_rate / (2.0 * delta),
+                              0.5 * d_current + d_rate / (2.0 * delta)])
+    d_velocity = 0.5 * slope * current * motors.back_emf_constant * g
     return IntegrandValue(
         value=value,
-        d_tau=d_current * di_dtau,
-        d_qd=slope * current * motors.back_emf_constant * g,
-        d_qdd=d_current * di_dqdd,
-        d_tau_minus=-d_rate_side * di_dtau,
-        d_qdd_minus=-d_rate_side * di_dqdd,
-        d_tau_plus=d_rate_side * di_dtau,
-        d_qdd_plus=d_rate_side * di_dqdd,
+        d_tau=d_sides * di_dtau,
+        d_qd=np.concatenate([d_velocity, d_velocity]),
+        d_qdd=d_sides * di_dqdd,
         d_duration=-(d_rate * rate).sum(axis=1) / duration,
     )

@@ -93,8 +93,13 @@ NEAR_FEASIBLE_TOLERANCE = 1e-4
 # and feasibility tolerances of the energy-loss continuation stage on the integrand
 # smoothed with ε = 1 W: that stage only brings the next one near its solution (measured
 # on the solvers benchmark: 1e-3 and 1e-7 there cost P3, P4 and P6 a third more
-# iterations, for the same plans or dearer ones).
+# iterations, for the same plans or dearer ones). The plans with held durations that
+# start a free-duration plan (``_held_durations_starts``) only bring it near its basin:
+# HELD_START_TOLERANCE (measured on the solvers benchmark against 1e-6 and 1e-3: P2,
+# P6 and pick-above-place-payload a tenth to two fifths fewer iterations, the same
+# plans within 2e-4).
 SQP_TOLERANCE = 1e-6
+HELD_START_TOLERANCE = 1e-2
 CONTINUATION_TOLERANCE = 1e-2
 CONTINUATION_FEASIBILITY = 1e-4
 CONTINUATION_SMOOTHING_W = 1.0
@@ -212,28 +217,50 @@ class RowLayout:
 class _SectorPoints:
     """The normalized times where one sector is evaluated and the basis matrices there.
 
-    Layout of ``s``: the quadrature nodes, then (for integrands with a current rate) the
-    nodes − δ̃ and + δ̃, then the torque sample points not among the nodes.
+    Layout of ``s``: the integrand's points (``integrand``) — the quadrature nodes, or,
+    for integrands with a current rate, the nodes − δ̃ then the nodes + δ̃
+    (``energy.energy_loss``) — then the torque sample points not among them. The torque
+    rows are at the nodes (at the nodes + δ̃, 10⁻⁴ of the sector away, where the nodes
+    themselves are not evaluated) and at those further points.
     """
 
     def __init__(self, problem: TrajectoryProblem, quadrature: GaussLegendre,
                  torque_extra: np.ndarray):
         nodes = quadrature.nodes
         n = len(nodes)
-        parts = [nodes]
         self.rate = energy.needs_current_rate(problem.objective)
-        if self.rate:
-            parts += [nodes - energy.RATE_STEP, nodes + energy.RATE_STEP]
+        integrand = np.r_[nodes - energy.RATE_STEP, nodes + energy.RATE_STEP] if self.rate \
+            else nodes
         self.torque_extra = np.asarray(torque_extra, dtype=float)
-        parts.append(self.torque_extra)
-        self.s = np.concatenate(parts)
-        self.quad = slice(0, n)
-        self.minus = slice(n, 2 * n) if self.rate else None
-        self.plus = slice(2 * n, 3 * n) if self.rate else None
-        first_extra = 3 * n if self.rate else n
-        self.torque = np.concatenate([np.arange(n), first_extra + np.arange(len(torque_extra))])
+        self.s = np.concatenate([integrand, self.torque_extra])
+        self.integrand = slice(0, len(integrand))
+        # The last n of the integrand's points: the nodes, or the nodes + δ̃.
+        self.torque = len(integrand) - n + np.arange(n + len(torque_extra))
         spline = problem.spline
         self.basis = tuple(spline.evaluation_matrix(self.s, r) for r in range(3))
+
+
+@dataclass(frozen=True)
+class _HullRows:
+    """Convex-hull rows g = K vec(z) + offset − [p ≥ 1] T^p ≤ 0 of one sector, p ∈ {0, 1, 2}
+    per row (position, velocity, acceleration; ``TrajectoryOptimizer._hull_rows``)."""
+
+    k: np.ndarray
+    offset: np.ndarray
+    power: np.ndarray
+
+    def subset(self, rows: np.ndarray) -> '_HullRows':
+        return _HullRows(self.k[rows], self.offset[rows], self.power[rows])
+
+    def values(self, z: np.ndarray, T: float) -> np.ndarray:
+        return self.k @ z.ravel() + self.offset - np.where(self.power > 0, T ** self.power,
+                                                           0.0)
+
+    def jacobian(self, T: float, rows=slice(None)) -> np.ndarray:
+        """∂g/∂y_s (y_s = (vec z_s, T_s)) of the rows ``rows``."""
+        power = self.power[rows]
+        d_T = -power * np.where(power > 0, T ** np.maximum(power - 1, 0), 0.0)
+        return np.hstack([self.k[rows], d_T[:, None]])
 
 
 @dataclass(frozen=True)
@@ -281,8 +308,8 @@ class TrajectoryOptimizer:
     """
 
     def __init__(self, problem: TrajectoryProblem, torque_extra=None, collision_points=None,
-                 geometry: CollisionGeometry | None = None):
-        """``torque_extra``: per sector the torque sample points besides the quadrature
+                 geometry: CollisionGeometry | None = None, tolerance: float = SQP_TOLERANCE):
+        """``tolerance``: the SQP's KKT tolerance; ``torque_extra``: per sector the torque sample points besides the quadrature
         nodes (default the sector ends); ``collision_points``: per sector (n, extra), the
         clearance rows' samples: n uniform in normalized time (default from the sampling
         bound of ``collision`` at the initial guess's durations), where pair p has a row
@@ -290,6 +317,7 @@ class TrajectoryOptimizer:
         ``extra`` (from refinement) where every pair has one; ``geometry``: the problem's
         collision geometry where an earlier optimizer of it built it (refinement)."""
         self.problem = problem
+        self.tolerance = tolerance
         self.layout = problem.layout
         self.robot = problem.robot
         self.quadrature = GaussLegendre(problem.options.quadrature_points)
@@ -334,10 +362,9 @@ class TrajectoryOptimizer:
         self._cache = None
         self._check_fixed_durations()
         self._check_waypoint_clearance()
-        self._build_hull_rows()
         self.a_eq, self.b_eq, self.a_in, self.b_in = self.layout.duration_constraints()
-        self._select_variable_hull_rows()
-        self.rows = RowLayout.of([(2 * len(p.torque) * self.robot.dof, len(self._hull_rows[s]),
+        self._hull = self._variable_hull_rows(self._hull_rows())
+        self.rows = RowLayout.of([(2 * len(p.torque) * self.robot.dof, len(self._hull[s].power),
                                    self._collision_index[s].n_rows)
                                   for s, p in enumerate(self.points)], len(self.b_in))
         # The working set: inequality rows passed to the solver (indices per sector into
@@ -386,8 +413,9 @@ class TrajectoryOptimizer:
 
     # --- constraints on control points (convex hull) ----------------------------------
 
-    def _build_hull_rows(self):
-        """Per sector: g = K vec(z) + offset − [p ≥ 1] T^p, p ∈ {0, 1, 2} per row."""
+    def _hull_rows(self) -> _HullRows:
+        """The hull rows of a sector: g = K vec(z) + offset − [p ≥ 1] T^p, p ∈ {0, 1, 2}
+        per row."""
         spline, limits, dof = self.problem.spline, self.robot.limits, self.robot.dof
         eye = np.eye(dof)
         half_range = (limits.position_max - limits.position_min) / 2.0
@@ -408,18 +436,7 @@ class TrajectoryOptimizer:
             blocks += [hull, -hull]
             offsets += [upper, lower]
             powers += [np.full(n_rows, power)] * 2
-        self._hull_k = np.vstack(blocks)
-        self._hull_offset = np.concatenate(offsets)
-        self._hull_power = np.concatenate(powers)
-
-    def _hull_values(self, z: np.ndarray, T: float, rows: np.ndarray):
-        """Rows ``rows`` of the hull constraints of one sector and their ∂/∂y_s."""
-        k = self._hull_k[rows]
-        power = self._hull_power[rows]
-        value = k @ z.ravel() + self._hull_offset[rows] - np.where(power > 0, T ** power, 0.0)
-        jac = np.hstack([k, -(power * np.where(power > 0, T ** np.maximum(power - 1, 0),
-                                                 0.0))[:, None]])
-        return value, jac
+        return _HullRows(np.vstack(blocks), np.concatenate(offsets), np.concatenate(powers))
 
     def _check_fixed_durations(self):
         """A fixed-duration sector from rest to rest cannot be faster than the bang-bang
@@ -452,8 +469,8 @@ class TrajectoryOptimizer:
                 raise _Infeasible(f'waypoints[{w}].position: {a} and {b} are {d[p]:.4g} m '
                                   f'apart, closer than the collision margin {margin:g} m')
 
-    def _select_variable_hull_rows(self):
-        """Keep the hull rows that depend on x. The others are constants (only given
+    def _variable_hull_rows(self, hull: _HullRows) -> list[_HullRows]:
+        """Per sector the hull rows that depend on x. The others are constants (only given
         boundary conditions and fixed durations enter them) and must already hold.
 
         Row g = K vec(z) + offset − T^p depends on x where K has an entry in a column of
@@ -464,20 +481,20 @@ class TrajectoryOptimizer:
         probe = x0 + 0.1 * rng.standard_normal(x0.size)
         lower, upper = self.layout.bounds()
         probe = np.clip(probe, lower, upper)
-        all_rows = np.arange(len(self._hull_k))
-        self._hull_rows = []
+        out = []
         for s in range(self.problem.n_sectors):
             _, _, jac_y = self.layout.sector_state(probe, s)
             reached = np.any(jac_y != 0.0, axis=1)
-            variable = np.any(self._hull_k[:, reached[:-1]] != 0.0, axis=1) | \
-                ((self._hull_power > 0) & reached[-1])
+            variable = np.any(hull.k[:, reached[:-1]] != 0.0, axis=1) | \
+                ((hull.power > 0) & reached[-1])
             z0, T0, _ = self.layout.sector_state(x0, s)
-            constant_values, _ = self._hull_values(z0, T0, all_rows[~variable])
+            constant_values = hull.subset(~variable).values(z0, T0)
             if constant_values.size and constant_values.max() > CONSTRAINT_TOLERANCE:
                 raise _Infeasible(
                     f'sector {s} (waypoints {s}→{s + 1}): the given boundary conditions and '
                     f'duration {T0:.4g} s violate the velocity or acceleration limits')
-            self._hull_rows.append(all_rows[variable])
+            out.append(hull.subset(variable))
+        return out
 
     # --- one evaluation: objective, gradient, inequalities, Jacobian ------------------
 
@@ -502,7 +519,7 @@ class TrajectoryOptimizer:
                                                                       qdd).value
             ratio = (tau[points.torque] / robot.limits.torque).ravel()
             rows += [ratio - 1.0, -ratio - 1.0]
-            rows.append(self._hull_values(z, T, self._hull_rows[s])[0])
+            rows.append(self._hull[s].values(z, T))
             if self.collision is not None:
                 rows.append(self._collision_rows(s, z, np.zeros(0, int))[0])
         if len(self.b_in):
@@ -557,9 +574,8 @@ class TrajectoryOptimizer:
                     jac_y[:, reached]))[row_point, joint]
                 jacobians.append(sign * jac / tau_max[joint][:, None])
 
-            hull, jac_hull = self._hull_values(z, T, self._hull_rows[s])
-            rows.append(hull)
-            jacobians.append(jac_hull[self._working_hull[s]] @ jac_y)
+            rows.append(self._hull[s].values(z, T))
+            jacobians.append(self._hull[s].jacobian(T, self._working_hull[s]) @ jac_y)
 
             if self.collision is not None:
                 clearance, jac_clearance = self._collision_rows(s, z,
@@ -580,22 +596,18 @@ class TrajectoryOptimizer:
         ∂J_s/∂τ at every evaluation point, shape (N, dof)."""
         weights = self.quadrature.weights
         a0, a1, a2 = points.basis
-        quad = points.quad
+        integrand = points.integrand
         e = self._integrand(points, T, dyn.tau, qd, qdd)
-        # Sensitivities of J_s to τ, q̇, q̈ at every evaluation point.
-        w = (T * weights)[:, None]
+        # Sensitivities of J_s to τ, q̇, q̈ at every evaluation point; a node's weight
+        # applies to each of the integrand's points it has.
+        w = np.tile(T * weights, (integrand.stop - integrand.start) // len(weights))[:, None]
         d_tau = np.zeros_like(q)
         d_qd = np.zeros_like(q)
         d_qdd = np.zeros_like(q)
-        d_tau[quad] = w * e.d_tau
+        d_tau[integrand] = w * e.d_tau
         if e.d_qd is not None:
-            d_qd[quad] = w * e.d_qd
-            d_qdd[quad] = w * e.d_qdd
-        if points.rate:
-            d_tau[points.minus] = w * e.d_tau_minus
-            d_qdd[points.minus] = w * e.d_qdd_minus
-            d_tau[points.plus] = w * e.d_tau_plus
-            d_qdd[points.plus] = w * e.d_qdd_plus
+            d_qd[integrand] = w * e.d_qd
+            d_qdd[integrand] = w * e.d_qdd
         g_q, g_v, g_a = dyn.pullback(d_tau)
         g_v += d_qd
         g_a += d_qdd
@@ -608,12 +620,11 @@ class TrajectoryOptimizer:
     def _integrand(self, points, T, tau, qd, qdd) -> energy.IntegrandValue:
         """Ẽ at the quadrature nodes of one sector (and its partial derivatives), from τ,
         q̇, q̈ at every evaluation point of ``points``."""
-        quad = points.quad
+        integrand = points.integrand
         if self.problem.objective is Objective.EFFORT:
-            return energy.effort(tau[quad])
+            return energy.effort(tau[integrand])
         return energy.energy_loss(
-            self.robot.motors, tau[quad], qd[quad], qdd[quad], tau[points.minus],
-            qdd[points.minus], tau[points.plus], qdd[points.plus], T,
+            self.robot.motors, tau[integrand], qd[integrand], qdd[integrand], T,
             shared_bus=self.problem.objective is Objective.ENERGY_LOSS_SHARED_BUS,
             smoothing=self.smoothing_w)
 
@@ -653,7 +664,7 @@ class TrajectoryOptimizer:
             torque = np.hstack([
                 by_y[point, joint][:, ends],
                 d_tau_dg[idx[point], joint]]) / robot.limits.torque[joint][:, None]
-            _, jac_hull = self._hull_values(z, T, self._hull_rows[s])
+            jac_hull = self._hull[s].jacobian(T)
             hull = np.hstack([jac_hull[:, ends], np.zeros((len(jac_hull), 3))])
             blocks = [torque, -torque, hull]
             if self.collision is not None:
@@ -676,7 +687,7 @@ class TrajectoryOptimizer:
         (the clearance rows: scaled distances)."""
         out = inequality.copy()
         for s, rows in enumerate(self.rows.hull):
-            power = self._hull_power[self._hull_rows[s]]
+            power = self._hull[s].power
             out[rows] /= np.where(power > 0, self.layout.sector_duration(x, s) ** power, 1.0)
         return out
 
@@ -702,7 +713,7 @@ class TrajectoryOptimizer:
         for s in range(self.problem.n_sectors):
             torque = np.flatnonzero(ratios[self.rows.torque[s]] > -margin)
             # Position rows are rarely active and many: they take the torque rows' margin.
-            hull_margins = np.where(self._hull_power[self._hull_rows[s]] > 0, hull_margin,
+            hull_margins = np.where(self._hull[s].power > 0, hull_margin,
                                     margin)
             hull = np.flatnonzero(ratios[self.rows.hull[s]] > -hull_margins)
             clearance = np.flatnonzero(ratios[self.rows.collision[s]] >
@@ -736,7 +747,7 @@ class TrajectoryOptimizer:
                                   (self.rows.hull[s], self._working_hull[s]),
                                   (self.rows.collision[s], self._working_collision[s])):
                 working[rows.start + members] = True
-            hulls[self.rows.hull[s]] = self._hull_power[self._hull_rows[s]] > 0
+            hulls[self.rows.hull[s]] = self._hull[s].power > 0
         working[self.rows.duration_bounds] = True
         return working, hulls
 
@@ -850,7 +861,7 @@ class TrajectoryOptimizer:
         nlp = _Nlp(self)
         x = x0
         epsilon = self.problem.options.smoothing_w
-        stages = [(epsilon, sqp.Options(tolerance=SQP_TOLERANCE))]
+        stages = [(epsilon, sqp.Options(tolerance=self.tolerance))]
         if cold and epsilon < CONTINUATION_SMOOTHING_W and self.problem.objective in (
                 Objective.ENERGY_LOSS, Objective.ENERGY_LOSS_SHARED_BUS):
             stages.insert(0, (CONTINUATION_SMOOTHING_W, sqp.Options(
@@ -1087,8 +1098,9 @@ _THREADPOOLS = ThreadpoolController()
 
 
 def _plan(problem: TrajectoryProblem, *, initial=None,
-         feedback: Callable[[Progress], None] | None = None,
-         cancel: Callable[[], bool] | None = None) -> PlanResult:
+          feedback: Callable[[Progress], None] | None = None,
+          cancel: Callable[[], bool] | None = None,
+          tolerance: float = SQP_TOLERANCE) -> PlanResult:
     """Solve an energy-optimal point-to-point problem.
 
     Args:
@@ -1106,6 +1118,7 @@ def _plan(problem: TrajectoryProblem, *, initial=None,
             samples) that keeps the margin.
         feedback: Called after every objective evaluation.
         cancel: Polled at every evaluation; returning True stops the solve.
+        tolerance: The SQP's KKT tolerance (SQP_TOLERANCE; looser for a start).
 
     Returns:
         A result whose status is SUCCESS only when the independent check on a dense grid
@@ -1121,7 +1134,7 @@ def _plan(problem: TrajectoryProblem, *, initial=None,
                        time.monotonic() - started, counter[0])
 
     try:
-        optimizer = TrajectoryOptimizer(problem)
+        optimizer = TrajectoryOptimizer(problem, tolerance=tolerance)
     except _Infeasible as error:
         return finish(Status.INFEASIBLE, str(error), None, 'not started')
     cold = initial is None
@@ -1212,7 +1225,8 @@ def _held_durations_starts(problem: TrajectoryProblem, deadline: float, feedback
             feedback(dataclasses.replace(progress, x=None if progress.x is None
                                          else mapped(progress.x)))
 
-        result = _plan(held, feedback=relayed if feedback else None, cancel=cancel)
+        result = _plan(held, feedback=relayed if feedback else None, cancel=cancel,
+                       tolerance=HELD_START_TOLERANCE)
         counter[0] += result.iterations
         if result.success:
             out.append(mapped(result.decision))
@@ -1314,7 +1328,8 @@ def _solve_with_refinement(optimizer: TrajectoryOptimizer, x0, deadline, feedbac
             optimizer.torque_extra if torque_held else
             _refined_torque_points(optimizer, checked_best[0]),
             optimizer.collision_points if clear else
-            _refined_collision_points(optimizer, checked_best[0]), optimizer.collision)
+            _refined_collision_points(optimizer, checked_best[0]), optimizer.collision,
+            optimizer.tolerance)
     return x_best, checked_best, termination
 
 
