@@ -156,13 +156,17 @@ class CollisionGeometry:
                        pair: np.ndarray) -> np.ndarray:
         """d of the entries (sample[r], pair[r]) at configurations ``q`` (N, dof), shape
         (R,): the geometry placed once per sample, then only the pairs asked for."""
-        out = np.empty(len(sample))
+        model, data, geometry, geometry_data = (self.model, self.data, self.geometry,
+                                                self.geometry_data)
+        place, distance = pin.updateGeometryPlacements, pin.computeDistance
+        pairs = pair.tolist()
+        rows_in_order, values = [], []
         for k, rows in _by_sample(sample):
-            pin.updateGeometryPlacements(self.model, self.data, self.geometry,
-                                         self.geometry_data, q[k])
-            for r in rows:
-                out[r] = pin.computeDistance(self.geometry, self.geometry_data,
-                                             int(pair[r])).min_distance
+            place(model, data, geometry, geometry_data, q[k])
+            values += [distance(geometry, geometry_data, pairs[r]).min_distance for r in rows]
+            rows_in_order += rows
+        out = np.empty(len(sample))
+        out[rows_in_order] = values
         return out
 
     def motion_bound(self, dq: np.ndarray, pair: np.ndarray) -> np.ndarray:
@@ -294,13 +298,16 @@ class IncrementalDistances:
 
 
 def _by_sample(sample: np.ndarray):
-    """(k, the rows r with sample[r] = k) for every sample k of ``sample``, in order."""
+    """(k, the list of rows r with sample[r] = k) for every sample k of ``sample``, in
+    order."""
     if not len(sample):
         return
     order = np.argsort(sample, kind='stable')
-    starts = np.flatnonzero(np.diff(sample[order]))
-    for rows in np.split(order, starts + 1):
-        yield int(sample[rows[0]]), rows
+    ordered = sample[order]
+    bounds = np.r_[0, np.flatnonzero(np.diff(ordered)) + 1, len(order)].tolist()
+    order, ordered = order.tolist(), ordered.tolist()
+    for start, stop in zip(bounds[:-1], bounds[1:]):
+        yield ordered[start], order[start:stop]
 
 
 def _clearance(distance, witness, names, t) -> Clearance:

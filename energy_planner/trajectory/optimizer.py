@@ -400,6 +400,8 @@ class TrajectoryOptimizer:
         soft = d_min - COLLISION_SOFTMIN_M * np.log(total)
         margin = self.problem.options.collision_margin_m
         value = (margin - soft) / COLLISION_ROW_SCALE_M
+        if not len(rows):
+            return value, np.zeros((0, z.size + 1))
         weight = excess / total[windows.row]
         take = np.flatnonzero(np.isin(windows.row, rows) &
                               (weight >= COLLISION_WEIGHT_FLOOR))
