@@ -309,13 +309,14 @@ class TrajectoryOptimizer:
 
     def __init__(self, problem: TrajectoryProblem, torque_extra=None, collision_points=None,
                  geometry: CollisionGeometry | None = None, tolerance: float = SQP_TOLERANCE):
-        """``tolerance``: the SQP's KKT tolerance; ``torque_extra``: per sector the torque sample points besides the quadrature
+        """``torque_extra``: per sector the torque sample points besides the quadrature
         nodes (default the sector ends); ``collision_points``: per sector (n, extra), the
         clearance rows' samples: n uniform in normalized time (default from the sampling
         bound of ``collision`` at the initial guess's durations), where pair p has a row
         at every stride_p-th one (``CollisionGeometry.strides``), and the normalized times
         ``extra`` (from refinement) where every pair has one; ``geometry``: the problem's
-        collision geometry where an earlier optimizer of it built it (refinement)."""
+        collision geometry where an earlier optimizer of it built it (refinement);
+        ``tolerance``: the SQP's KKT tolerance."""
         self.problem = problem
         self.tolerance = tolerance
         self.layout = problem.layout
