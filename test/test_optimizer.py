@@ -12,6 +12,8 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
+from energy_planner.problem_file import load_problem_file
+from energy_planner.resources import config_file
 from energy_planner.robot import Payload
 from energy_planner.trajectory import optimizer
 from energy_planner.trajectory.objective import Objective
@@ -128,3 +130,17 @@ def test_torque_limits_no_trajectory_can_hold_are_never_a_success(ur10):
     # Gravity alone needs more torque than that: no point is feasible, so none comes back.
     assert result.status in (Status.INFEASIBLE, Status.NOT_CONVERGED)
     assert result.trajectory is None and not result.success
+
+
+def test_a_control_point_may_lie_beyond_a_limit_that_the_curve_keeps():
+    """The reference P2's optimum rides a joint's position limit: a control point lies
+    beyond the limit while the curve, held by the position hull rows, stays within it.
+    Box bounds at the limit on the control points ended at a 2.4 % dearer plan."""
+    reference = load_problem_file(config_file('problems', 'reference'))
+    problem = reference.problems['P2-effort-free'].problem(SolverOptions())
+    result = plan(problem)
+    assert result.status is Status.SUCCESS
+    limits = problem.robot.limits
+    control_points = np.vstack(result.trajectory.reduced)
+    assert np.any(control_points > limits.position_max + 1e-3)
+    assert result.limits.position <= 1.0 + 1e-9

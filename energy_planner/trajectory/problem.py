@@ -575,14 +575,14 @@ class DecisionLayout:
         return list(range(last, self.problem.n_sectors))
 
     def bounds(self) -> tuple[np.ndarray, np.ndarray]:
-        """Box bounds on x: joint limits for positions and control points (the position
-        hull constraints make them exact), velocity and acceleration limits for free
-        waypoint derivatives, [MIN, MAX]_SECTOR_DURATION_S for free durations."""
+        """Box bounds on x: joint limits for free waypoint positions, velocity and
+        acceleration limits for free waypoint derivatives, [MIN, MAX]_SECTOR_DURATION_S
+        for free durations. Interior control points are unbounded: the position hull rows
+        hold the curve within the joint limits, and a control point may lie beyond a
+        limit that the curve itself keeps (bounding it by the limit excludes plans that
+        ride the limit)."""
         limits = self.problem.robot.limits
         lower, upper = np.full(self.size, -np.inf), np.full(self.size, np.inf)
-        for block in self.interior:
-            lower[block] = np.tile(limits.position_min, self.n_interior)
-            upper[block] = np.tile(limits.position_max, self.n_interior)
         for blocks, lo, hi in ((self.position, limits.position_min, limits.position_max),
                                (self.velocity, -limits.velocity, limits.velocity),
                                (self.acceleration, -limits.acceleration, limits.acceleration)):
