@@ -228,9 +228,8 @@ class _SectorPoints:
                  torque_extra: np.ndarray):
         nodes = quadrature.nodes
         n = len(nodes)
-        self.rate = energy.needs_current_rate(problem.objective)
-        integrand = np.r_[nodes - energy.RATE_STEP, nodes + energy.RATE_STEP] if self.rate \
-            else nodes
+        integrand = np.r_[nodes - energy.RATE_STEP, nodes + energy.RATE_STEP] \
+            if energy.needs_current_rate(problem.objective) else nodes
         self.torque_extra = np.asarray(torque_extra, dtype=float)
         self.s = np.concatenate([integrand, self.torque_extra])
         self.integrand = slice(0, len(integrand))
@@ -603,7 +602,7 @@ class TrajectoryOptimizer:
         e = self._integrand(points, T, dyn.tau, qd, qdd)
         # Sensitivities of J_s to τ, q̇, q̈ at every evaluation point; a node's weight
         # applies to each of the integrand's points it has.
-        w = np.tile(T * weights, (integrand.stop - integrand.start) // len(weights))[:, None]
+        w = np.tile(T * weights, len(e.d_tau) // len(weights))[:, None]
         d_tau = np.zeros_like(q)
         d_qd = np.zeros_like(q)
         d_qdd = np.zeros_like(q)
