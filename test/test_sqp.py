@@ -6,6 +6,8 @@ import numpy as np
 import pytest
 
 from energy_planner.errors import InvalidRequestError
+from energy_planner.problem_file import load_problem_file
+from energy_planner.resources import config_file
 from energy_planner.trajectory import qp, sqp
 from energy_planner.trajectory.objective import Objective
 from energy_planner.trajectory.optimizer import plan
@@ -88,6 +90,17 @@ def test_an_infeasible_start_becomes_feasible():
     result = sqp.minimize(nlp, np.array([1.9, -1.9]))
     assert result.converged and result.violation <= 1e-7
     np.testing.assert_allclose(result.x, [0.1, 0.1], atol=1e-6)
+
+
+@pytest.mark.parametrize('max_step', [0.05, 0.2])
+def test_an_infeasible_start_without_a_feasible_step_in_its_bound_becomes_feasible(max_step):
+    """From far outside the disc with a short step bound, the first subproblems are
+    elastic and every step towards the disc raises f: the merit's penalty must grow
+    enough for such steps to be descent steps of φ_ν."""
+    nlp = Nlp(np.array([1.2, -1.6]), np.ones(2), 0.5)
+    result = sqp.minimize(nlp, np.array([1.9, -1.9]), sqp.Options(max_step=max_step))
+    assert result.converged and result.violation <= 1e-7
+    np.testing.assert_allclose(result.x, [0.3, -0.4], atol=1e-6)
 
 
 def test_the_same_inputs_give_the_same_iterates_to_the_bit():
@@ -178,3 +191,15 @@ def test_a_plan_does_not_depend_on_the_clock(ur10):
         problem.options, time_budget_s=100.0 * problem.options.time_budget_s)))
     assert first.termination.startswith('converged')
     assert np.array_equal(first.decision, again.decision) and first.cost == again.cost
+
+
+def test_an_elastic_step_does_not_leave_a_penalty_that_refuses_every_later_step():
+    """P5 refined to k = 12: the warm start of its last rung violates the rows its finer
+    spline adds, and the first subproblems are elastic. With the merit's penalty raised to
+    their elastic weight, the rung crept in steps of 1e-4 rad to its iteration limit."""
+    spec = load_problem_file(config_file('problems', 'reference')).problems[
+        'P5-effort-via-payload']
+    result = plan(spec.problem(SolverOptions(max_interior_control_points=12,
+                                             time_budget_s=60.0)))
+    assert result.success and result.trajectory.spline.n_interior == 12
+    assert result.termination.startswith('converged'), result.termination

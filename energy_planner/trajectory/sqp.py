@@ -24,7 +24,13 @@ Globalization: a backtracking (Armijo) line search on the ℓ₁ exact penalty
 
 with a second-order correction of the step when the full step is refused (it avoids the
 Maratos effect at an active curved row). A linearization without a feasible step (far
-from feasibility) is relaxed to its ℓ₁ elastic form (``qp.solve``).
+from feasibility) is relaxed to its ℓ₁ elastic form (``qp.solve``). The penalty ν
+only grows: after a subproblem that holds its linearization, to PENALTY_FACTOR ‖λ‖_∞; after an
+elastic one, whose multipliers of the relaxed rows are its elastic weight (10³ ‖g‖ and
+more), not estimates of λ*, to the least ν for which its step is a descent direction
+of φ_ν by a margin (``_elastic_penalty``). A ν raised to the elastic weight refuses, for
+the rest of the run, every step that trades a violation of 10⁻⁶ for a decrease of f
+(measured: P5 refined to k = 12 crept in steps of 10⁻⁴ rad to the iteration limit).
 
 The iteration stops by tolerances only: the KKT conditions at (x_k, λ_k) — stationarity
 ‖∇f + ∇cᵀλ + A_eqᵀ μ + ν_box‖_∞, feasibility, complementarity — below ``tolerance``; or,
@@ -50,6 +56,9 @@ BACKTRACK = 0.5
 # The penalty exceeds the largest multiplier by this factor (and PENALTY_FLOOR).
 PENALTY_FACTOR = 1.5
 PENALTY_FLOOR = 1e-3
+# The share of an elastic step's reduction of the linearized violation that its model
+# decrease of φ_ν keeps (``_elastic_penalty``).
+ELASTIC_MARGIN = 0.1
 # The smallest step bound the line search leaves (rad, s).
 MIN_STEP_BOUND = 1e-4
 # Iterations over which an unchanged objective ends the iteration (``_stalled``).
@@ -220,8 +229,9 @@ def minimize(nlp: Nlp, x0: np.ndarray, options: Options = Options(), *,
             if feasible and _stalled(history, options):
                 termination, converged = 'converged (objective change below tolerance)', True
                 break
-            penalty = max(penalty, PENALTY_FACTOR * float(np.max(np.abs(
-                np.concatenate([lam, mu])), initial=0.0)))
+            penalty = max(penalty, _elastic_penalty(nlp, current, d, hessian, rows, scale)
+                          if step.elastic else PENALTY_FACTOR * float(np.max(np.abs(
+                              np.concatenate([lam, mu])), initial=0.0)))
             trial, alpha = _line_search(nlp, evaluate, subproblem, hessian, current, d,
                                         rows, scale, penalty, timing)
             # The step bound follows the line search: a cut step shows how far the model
@@ -273,6 +283,23 @@ def _rows_in_subproblem(nlp, point: Iterate, subproblem) -> np.ndarray:
     subproblem."""
     margins = nlp.margins(point.x, point.c) if hasattr(nlp, 'margins') else point.c
     return (margins > -ROW_MARGIN) | subproblem.active_rows(len(point.c))
+
+
+def _elastic_penalty(nlp, current: Iterate, d, hessian, rows, scale) -> float:
+    """The least ν for which an elastic step d decreases the model of φ_ν by at least
+    ELASTIC_MARGIN ν times the decrease Δ of the linearized ℓ₁ violation it achieves
+    (the penalty update of Nocedal and Wright, Numerical Optimization, eq. 18.36):
+
+        ν ≥ (∇fᵀd + ½ dᵀBd) / ((1 − ELASTIC_MARGIN) Δ),
+
+    zero where the step decreases the model of f as well, or no violation."""
+    linear = np.where(rows, current.c + current.jacobian @ d, current.c)
+    reduction = _infeasibility(nlp, current.x, current.c) - \
+        _infeasibility(nlp, current.x + d, linear)
+    increase = float(current.gradient @ d) / scale + 0.5 * float(d @ hessian @ d)
+    if reduction <= 0.0 or increase <= 0.0:
+        return 0.0
+    return increase / ((1.0 - ELASTIC_MARGIN) * reduction)
 
 
 def _lagrangian_gradient(point: Iterate, scale, lam, mu, nlp) -> np.ndarray:
