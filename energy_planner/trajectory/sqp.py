@@ -28,9 +28,10 @@ from feasibility) is relaxed to its ℓ₁ elastic form (``qp.solve``). The pena
 only grows: after a subproblem that holds its linearization, to PENALTY_FACTOR ‖λ‖_∞;
 after an elastic one, whose multipliers of the relaxed rows are its elastic weight
 (10³ ‖g‖ and more), not estimates of λ*, to the least ν for which its step is a descent
-direction of φ_ν by a margin (``_elastic_penalty``). A ν raised to the elastic weight refuses, for
-the rest of the run, every step that trades a violation of 10⁻⁶ for a decrease of f
-(measured: P5 refined to k = 12 crept in steps of 10⁻⁴ rad to the iteration limit).
+direction of φ_ν by a margin (``_elastic_penalty``). A ν raised to the elastic weight
+refuses, for the rest of the run, every step that trades a violation of 10⁻⁶ for a
+decrease of f (measured: P5 refined to k = 12 crept in steps of 10⁻⁴ rad to the
+iteration limit).
 
 The iteration stops by tolerances only: the KKT conditions at (x_k, λ_k) — stationarity
 ‖∇f + ∇cᵀλ + A_eqᵀ μ + ν_box‖_∞, feasibility, complementarity — below ``tolerance``; or,
