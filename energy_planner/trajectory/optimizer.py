@@ -336,7 +336,7 @@ class TrajectoryOptimizer:
             guess = self.layout.initial_guess()
             collision_points = []
             for s in range(n_sectors):
-                z, T, _ = self.layout.sector_state(guess, s)
+                z, T = self.layout.sector_curve(guess, s)
                 collision_points.append((_collision_samples(
                     self.collision, T, problem, _joint_speed_bound(problem, z, T)),
                     np.zeros(0)))
@@ -489,7 +489,7 @@ class TrajectoryOptimizer:
             reached = np.any(jac_y != 0.0, axis=1)
             variable = np.any(hull.k[:, reached[:-1]] != 0.0, axis=1) | \
                 ((hull.power > 0) & reached[-1])
-            z0, T0, _ = self.layout.sector_state(x0, s)
+            z0, T0 = self.layout.sector_curve(x0, s)
             constant_values = hull.subset(~variable).values(z0, T0)
             if constant_values.size and constant_values.max() > CONSTRAINT_TOLERANCE:
                 raise _Infeasible(
@@ -510,7 +510,7 @@ class TrajectoryOptimizer:
         robot, layout = self.problem.robot, self.layout
         cost, rows = 0.0, []
         for s, points in enumerate(self.points):
-            z, T, _ = layout.sector_state(x, s)
+            z, T = layout.sector_curve(x, s)
             a0, a1, a2 = points.basis
             q, qd, qdd = a0 @ z, a1 @ z / T, a2 @ z / T ** 2
             tau = inverse_dynamics(self._pin_pool, q, qd, qdd)
@@ -647,7 +647,7 @@ class TrajectoryOptimizer:
         cost_gradient = np.zeros(n_p)
         rows = []
         for s, points in enumerate(self.points):
-            z, T, _ = layout.sector_state(x, s)
+            z, T = layout.sector_curve(x, s)
             a0, a1, a2 = points.basis
             q, qd, qdd = a0 @ z, a1 @ z / T, a2 @ z / T ** 2
             dyn = inverse_dynamics_derivatives(robot.model, self._pin_data, self._pin_pool,

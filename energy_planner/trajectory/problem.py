@@ -436,40 +436,51 @@ class DecisionLayout:
             return x[block]
         return getattr(self.problem.waypoints[w], which)
 
-    def sector_state(self, x: np.ndarray, s: int) -> tuple[np.ndarray, float, np.ndarray]:
-        """z_s (m, dof), T_s, and ∂y_s/∂x of shape (m·dof + 1, len(x)), where
-        y_s = (vec z_s row-major, T_s)."""
-        dof, m, b = self.dof, self.n_reduced, BOUNDARY_ROWS
+    def _end_rows(self, s: int):
+        """The rows of z_s at each end of sector s: (waypoint, (row of q, row of T q̇,
+        row of T² q̈)) for its first and its last waypoint."""
+        m = self.n_reduced
+        return ((s, (0, 1, 2)), (s + 1, (m - 1, m - 2, m - 3)))
+
+    def sector_curve(self, x: np.ndarray, s: int) -> tuple[np.ndarray, float]:
+        """z_s (m, dof) and T_s: the reduced control points and duration of sector s."""
+        m, b = self.n_reduced, BOUNDARY_ROWS
         T = self.sector_duration(x, s)
-        z = np.empty((m, dof))
+        z = np.empty((m, self.dof))
+        for w, (r_q, r_v, r_a) in self._end_rows(s):
+            z[r_q] = self.condition(x, w, 'position')
+            z[r_v] = T * self.condition(x, w, 'velocity')
+            z[r_a] = T * T * self.condition(x, w, 'acceleration')
+        z[b:m - b] = x[self.interior[s]].reshape(self.n_interior, self.dof)
+        return z, T
+
+    def sector_state(self, x: np.ndarray, s: int) -> tuple[np.ndarray, float, np.ndarray]:
+        """z_s (m, dof), T_s (``sector_curve``), and ∂y_s/∂x of shape
+        (m·dof + 1, len(x)), where y_s = (vec z_s row-major, T_s)."""
+        dof, m, b = self.dof, self.n_reduced, BOUNDARY_ROWS
+        z, T = self.sector_curve(x, s)
         jac = np.zeros((m * dof + 1, self.size))
         t_col = self.duration[s]
         if t_col is not None:
             jac[-1, t_col] = 1.0
         eye = np.arange(dof)
-        # Rows of each end: (row of q, row of T q̇, row of T² q̈) and its waypoint.
-        for w, (r_q, r_v, r_a) in ((s, (0, 1, 2)), (s + 1, (m - 1, m - 2, m - 3))):
-            q = self.condition(x, w, 'position')
-            qd = self.condition(x, w, 'velocity')
-            qdd = self.condition(x, w, 'acceleration')
-            z[r_q], z[r_v], z[r_a] = q, T * qd, T * T * qdd
+        for w, (r_q, r_v, r_a) in self._end_rows(s):
             for row, block, scale in ((r_q, self.position[w], 1.0),
                                       (r_v, self.velocity[w], T),
                                       (r_a, self.acceleration[w], T * T)):
                 if block is not None:
                     jac[row * dof + eye, block.start + eye] = scale
             if t_col is not None:
-                jac[r_v * dof + eye, t_col] = qd
-                jac[r_a * dof + eye, t_col] = 2.0 * T * qdd
+                jac[r_v * dof + eye, t_col] = self.condition(x, w, 'velocity')
+                jac[r_a * dof + eye, t_col] = 2.0 * T * self.condition(x, w, 'acceleration')
         interior = self.interior[s]
-        z[b:m - b] = x[interior].reshape(self.n_interior, dof)
         jac[b * dof:(m - b) * dof, interior] = np.eye(self.n_interior * dof)
         return z, T, jac
 
     def reduced(self, x: np.ndarray) -> tuple[np.ndarray, ...]:
-        """z_s of every sector (``sector_state``), each (m, dof): with ``durations(x)``, the
+        """z_s of every sector (``sector_curve``), each (m, dof): with ``durations(x)``, the
         trajectory of x, which ``warm_start`` takes."""
-        return tuple(self.sector_state(x, s)[0] for s in range(self.problem.n_sectors))
+        return tuple(self.sector_curve(x, s)[0] for s in range(self.problem.n_sectors))
 
     # --- initial guess and bounds ------------------------------------------------------
 
@@ -498,7 +509,7 @@ class DecisionLayout:
                 qd = (positions[hi] - positions[lo]) / span
                 x[block] = np.clip(qd, -0.5 * robot.limits.velocity, 0.5 * robot.limits.velocity)
         for s, block in enumerate(self.interior):
-            z, _, _ = self.sector_state(x, s)
+            z, _ = self.sector_curve(x, s)
             x[block] = problem.spline.initial_interior(z[:BOUNDARY_ROWS],
                                                        z[-BOUNDARY_ROWS:]).ravel()
         return x
