@@ -3,6 +3,8 @@ import numpy as np
 import pytest
 
 from energy_planner.errors import InvalidRequestError
+from energy_planner.problem_file import load_problem_file
+from energy_planner.resources import config_file
 from energy_planner.trajectory import resolution
 from energy_planner.trajectory.objective import Objective
 from energy_planner.trajectory.optimizer import plan
@@ -59,3 +61,13 @@ def test_bad_refinement_options_are_refused_naming_the_field(options, field):
         SolverOptions(**options)
     assert error.value.field == field
 
+
+
+def test_a_rung_that_still_improves_by_half_a_percent_goes_on_to_the_next():
+    """P3 of the reference problems (energy loss, 2 s) costs 27.62, 27.48 and 26.88 at
+    k = 8, 12 and 16: by default the refinement does not stop at 12."""
+    spec = load_problem_file(config_file('problems', 'reference')).problems['P3-loss-fixed']
+    result = plan(spec.problem(SolverOptions(max_interior_control_points=16,
+                                             time_budget_s=60.0)))
+    assert result.success and result.trajectory.spline.n_interior == 16
+    assert result.limits.within(1e-3)
