@@ -62,7 +62,6 @@ def test_bad_refinement_options_are_refused_naming_the_field(options, field):
     assert error.value.field == field
 
 
-
 def test_a_rung_that_still_improves_by_half_a_percent_goes_on_to_the_next():
     """P3 of the reference problems (energy loss, 2 s) costs 27.62, 27.48 and 26.88 at
     k = 8, 12 and 16: by default the refinement does not stop at 12."""

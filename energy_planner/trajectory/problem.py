@@ -41,7 +41,7 @@ DEFAULT_INTERIOR_CONTROL_POINTS = 5
 # A rung that still improves the cost by 0.5 % has not settled (P3 of the reference
 # problems: 28.14, 27.62, 27.48, 26.88 at k = 5, 8, 12, 16); measured against 0.01 on the
 # optimality benchmark, where 0.01 stopped P3 at k = 12, 5.0 % above its best known optimum,
-# and 0.003 reaches k = 16 within 2.8 % (docs/BENCHMARKS.md, "Plan quality").
+# and 0.003 reaches k = 16 within 2.7 % (docs/BENCHMARKS.md, "Plan quality").
 DEFAULT_REFINEMENT_TOLERANCE = 0.003
 DEFAULT_HULL_REFINEMENT = 2
 MIN_SECTOR_DURATION_S = 0.01

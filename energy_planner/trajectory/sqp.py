@@ -230,11 +230,12 @@ def minimize(nlp: Nlp, x0: np.ndarray, options: Options = Options(), *,
             if feasible and _stalled(history, options):
                 termination, converged = 'converged (objective change below tolerance)', True
                 break
-            penalty = max(penalty, _elastic_penalty(nlp, current, d, hessian, rows, scale)
+            reduction = _linear_reduction(nlp, current, d, rows)
+            penalty = max(penalty, _elastic_penalty(current, d, hessian, scale, reduction)
                           if step.elastic else PENALTY_FACTOR * float(np.max(np.abs(
                               np.concatenate([lam, mu])), initial=0.0)))
             trial, alpha = _line_search(nlp, evaluate, subproblem, hessian, current, d,
-                                        rows, scale, penalty, timing)
+                                        rows, scale, penalty, reduction, timing)
             # The step bound follows the line search: a cut step shows how far the model
             # holds; full steps let it grow back.
             length = float(np.abs(d).max())
@@ -286,17 +287,25 @@ def _rows_in_subproblem(nlp, point: Iterate, subproblem) -> np.ndarray:
     return (margins > -ROW_MARGIN) | subproblem.active_rows(len(point.c))
 
 
-def _elastic_penalty(nlp, current: Iterate, d, hessian, rows, scale) -> float:
+def _linear_reduction(nlp, current: Iterate, d, rows) -> float:
+    """Δ = ‖c⁺‖₁ − ‖(c + J d)⁺‖₁ (with the equalities): the ℓ₁ violation that the
+    linearization says d removes, the rows of the subproblem linearized (the others hold
+    at x by their margin, and keep their violation in the linear model); all of it where
+    d satisfies the linearization, part of it after an elastic subproblem."""
+    linear = np.where(rows, current.c + current.jacobian @ d, current.c)
+    return _infeasibility(nlp, current.x, current.c) - \
+        _infeasibility(nlp, current.x + d, linear)
+
+
+def _elastic_penalty(current: Iterate, d, hessian, scale, reduction) -> float:
     """The least ν for which an elastic step d decreases the model of φ_ν by at least
-    ELASTIC_MARGIN ν times the decrease Δ of the linearized ℓ₁ violation it achieves
-    (the penalty update of Nocedal and Wright, Numerical Optimization, eq. 18.36):
+    ELASTIC_MARGIN ν times the decrease Δ = ``reduction`` of the linearized ℓ₁ violation
+    it achieves (the penalty update of Nocedal and Wright, Numerical Optimization,
+    eq. 18.36):
 
         ν ≥ (∇fᵀd + ½ dᵀBd) / ((1 − ELASTIC_MARGIN) Δ),
 
     zero where the step decreases the model of f as well, or no violation."""
-    linear = np.where(rows, current.c + current.jacobian @ d, current.c)
-    reduction = _infeasibility(nlp, current.x, current.c) - \
-        _infeasibility(nlp, current.x + d, linear)
     increase = float(current.gradient @ d) / scale + 0.5 * float(d @ hessian @ d)
     if reduction <= 0.0 or increase <= 0.0:
         return 0.0
@@ -319,22 +328,17 @@ def _kkt_residual(nlp, point: Iterate, scale, lam, mu, bound) -> float:
 
 
 def _line_search(nlp, evaluate, subproblem, hessian, current: Iterate, d, rows, scale,
-                 penalty, timing):
-    """Backtracking on φ_ν along d (with one second-order correction of the full step).
-    Returns (the accepted point, the step length α taken), or (current, 0)."""
+                 penalty, reduction, timing):
+    """Backtracking on φ_ν along d (with one second-order correction of the full step);
+    ``reduction``: ``_linear_reduction`` of d. Returns (the accepted point, the step
+    length α taken), or (current, 0)."""
     def merit(point):
         return point.f / scale + penalty * _infeasibility(nlp, point.x, point.c)
 
     phi0 = merit(current)
     # The decrease of φ_ν that the linearization predicts along d (an upper bound of its
-    # directional derivative): ∇fᵀd − ν (‖c⁺‖₁ − ‖(c + J d)⁺‖₁), the second term at the
-    # rows of the subproblem (the others hold at x by their margin, and keep their
-    # violation in the linear model); all of the violation where d satisfies the
-    # linearization, part of it after an elastic subproblem.
-    linear = np.where(rows, current.c + current.jacobian @ d, current.c)
-    slope = float(current.gradient @ d) / scale - penalty * (
-        _infeasibility(nlp, current.x, current.c) -
-        _infeasibility(nlp, current.x + d, linear))
+    # directional derivative): ∇fᵀd − ν Δ.
+    slope = float(current.gradient @ d) / scale - penalty * reduction
     if slope >= 0.0:
         slope = -1e-12 * (1.0 + abs(phi0))
     alpha = 1.0
