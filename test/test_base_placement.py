@@ -29,8 +29,8 @@ B = np.array([1.4, -1.1, 0.9, -1.3, -1.57, 0.8])
 W = np.array([0.7, -1.9, 1.9, -1.6, -1.57, 0.4])
 PAYLOAD = Payload(8.0, [0.0, 0.0, 0.05], np.diag([0.02] * 3))
 SMALL = SolverOptions(interior_control_points=3, quadrature_points=12)
-# Central differences: the smoothed max(P, 0) of energy loss (ε = 0.05 W) curves sharply,
-# so that at a step of 1e-5 their truncation error reaches 5e-5 of the gradient.
+# Central differences: the smoothed max(P, 0) of energy loss curves sharply where a motor
+# switches between drawing and regenerating (σ'' = 1/(2ε) there), hence the short step.
 STEP = 1e-7
 TOLERANCE = 1e-6
 

@@ -29,8 +29,13 @@ import numpy as np
 from energy_planner.robot import MotorParameters
 from energy_planner.trajectory.objective import Objective
 
-# Power [W] below which σ departs visibly from max(·, 0).
-DEFAULT_SMOOTHING_W = 0.05
+# ε [W]: the power below which σ departs visibly from max(·, 0). Where a motor switches
+# between drawing and regenerating, σ is stiff over |P| ≲ ε (σ'' = 1/(2ε) at P = 0), so
+# that the SQP's quadratic model holds only for steps that move those powers by about ε:
+# measured on the solvers benchmark's energy-loss plans against 0.05 W, 0.2 W takes 30–50 %
+# fewer SQP iterations (P4 84 → 44, P6 117 → 65, the demo cell's task 80 → 57) for exact
+# costs within +0.07 % (0.5 W: +0.24 %).
+DEFAULT_SMOOTHING_W = 0.2
 # δ̃: half-width of the current-rate difference in normalized time.
 RATE_STEP = 1e-4
 

@@ -30,6 +30,7 @@ from energy_planner.errors import InvalidRequestError
 from energy_planner.geometry import Obstacle
 from energy_planner.robot import Robot
 from energy_planner.trajectory import ik
+from energy_planner.trajectory.energy import DEFAULT_SMOOTHING_W
 from energy_planner.trajectory.objective import Objective
 from energy_planner.trajectory.quadrature import DEFAULT_POINTS
 from energy_planner.trajectory.spline import (BOUNDARY_ROWS, DEFAULT_KNOT_PLACEMENT,
@@ -146,7 +147,7 @@ class SolverOptions:
     interior_control_points: int = DEFAULT_INTERIOR_CONTROL_POINTS
     quadrature_points: int = DEFAULT_POINTS
     time_budget_s: float = 10.0
-    smoothing_w: float = 0.05
+    smoothing_w: float = DEFAULT_SMOOTHING_W
     starts: int = 1
     hull_refinement: int = DEFAULT_HULL_REFINEMENT
     check_collisions: bool = True
