@@ -36,7 +36,6 @@ from energy_planner.problem_file import load_problem_file
 from energy_planner.resources import config_file
 from energy_planner.trajectory import sqp
 from energy_planner.trajectory.objective import Objective
-from energy_planner.trajectory import optimizer
 from energy_planner.trajectory.optimizer import plan
 from energy_planner.trajectory.problem import (SOLVERS, Duration, SolverOptions,
                                                TrajectoryProblem, Waypoint)
@@ -124,25 +123,16 @@ def _timed(problem: TrajectoryProblem) -> dict:
 
 
 def _record(name: str, problem: TrajectoryProblem, repeats: int) -> dict:
-    """The figures of ``repeats`` plans. The duration objective's plans take SLSQP
-    whatever the solver option (``optimizer.uses_sqp``): its ``sqp`` row forces the SQP,
-    to show why."""
-    forced = problem.objective is Objective.TIME and problem.options.solver == 'sqp'
-    uses_sqp = optimizer.uses_sqp
-    if forced:
-        optimizer.uses_sqp = lambda p: p.options.solver == 'sqp'
-    try:
-        times, costs, first = [], [], None
-        for _ in range(repeats):
-            started = time.perf_counter()
-            result = plan(problem)
-            times.append(time.perf_counter() - started)
-            costs.append(result.cost)
-            first = first or result
-        split = _timed(problem)
-    finally:
-        optimizer.uses_sqp = uses_sqp
-    return {'name': name, 'solver': problem.options.solver, 'forced': forced,
+    """The figures of ``repeats`` plans."""
+    times, costs, first = [], [], None
+    for _ in range(repeats):
+        started = time.perf_counter()
+        result = plan(problem)
+        times.append(time.perf_counter() - started)
+        costs.append(result.cost)
+        first = first or result
+    split = _timed(problem)
+    return {'name': name, 'solver': problem.options.solver,
             'status': first.status.value,
             'termination': first.termination, 'cost': first.cost, 'costs': costs,
             'evaluations': first.iterations, 'solve_time_s': common.summary(times),
@@ -211,8 +201,6 @@ def _targets(data: dict) -> list[dict]:
     dearer = []
     for name in data['names']:
         ours, theirs = by[(name, 'sqp')], by[(name, 'slsqp')]
-        if ours['forced']:
-            continue
         if not (ours['status'] == 'success' and
                 (theirs['status'] != 'success' or
                  ours['cost'] <= theirs['cost'] * (1.0 + COST_MARGIN))):
@@ -241,10 +229,10 @@ def markdown(data: dict) -> str:
            f'plans (min–max). QP and evaluation time: of one further plan (SQP: its own '
            f'counters; SLSQP: cProfile\'s time inside NLopt\'s optimize less our callbacks, '
            f'which includes its quasi-Newton update). Evaluations: points where the '
-           f'objective and rows were computed (SQP: its iterations in brackets). Plans '
-           f'with the duration objective (a cost model\'s T₁) take SLSQP whatever the '
-           f'solver option (`optimizer.uses_sqp`); their SQP row forces the SQP, to show '
-           f'why, and is left out of the targets.', '']
+           f'objective and rows were computed (SQP: its iterations in brackets). A '
+           f'minimum-time plan (a cost model\'s T₁) ends by SLSQP from the SQP\'s point: the '
+           f'time and evaluations of its SQP row are of both, its QP and evaluation times '
+           f'of the SQP alone.', '']
     by = {(r['name'], r['solver']): r for r in data['records']}
     rows = []
     for name in data['names']:
@@ -252,7 +240,7 @@ def markdown(data: dict) -> str:
             r = by[(name, solver)]
             t = r['solve_time_s']
             iterations = f' ({r["sqp_iterations"]})' if 'sqp_iterations' in r else ''
-            rows.append((name, f'{solver} (forced)' if r['forced'] else solver,
+            rows.append((name, solver,
                          r['status'], r['termination'],
                          f'{common.ms(t["median"])} ({common.ms(t["min"])}–'
                          f'{common.ms(t["max"])})', f'{r["evaluations"]}{iterations}',
@@ -300,8 +288,7 @@ def run(out_dir: Path, quick: bool = False) -> dict:
                             f'{common.fmt(record["cost"], 6)}')
     common.progress('solvers: the SQP plans again on a loaded machine')
     idle = {r['name']: r['cost'] for r in data['records'] if r['solver'] == 'sqp'}
-    data['loaded'] = _loaded([name for name, problem in problems.items()
-                              if optimizer.uses_sqp(problem)])
+    data['loaded'] = _loaded(list(problems))
     for name, d in data['loaded'].items():
         d['rel_diff'] = common.relative_difference(d['cost'], idle[name])
     data['targets'] = _targets(data)

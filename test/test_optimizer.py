@@ -15,7 +15,7 @@ import pytest
 from energy_planner.problem_file import load_problem_file
 from energy_planner.resources import config_file
 from energy_planner.robot import Payload
-from energy_planner.trajectory import optimizer
+from energy_planner.trajectory import optimizer, sqp
 from energy_planner.trajectory.objective import Objective
 from energy_planner.trajectory.optimizer import TrajectoryOptimizer, plan
 from energy_planner.trajectory.problem import (Duration, SolverOptions, TrajectoryProblem,
@@ -121,6 +121,29 @@ def test_the_lean_working_set_reaches_the_optimum_with_every_row(ur10, monkeypat
     assert not any(escapes)
     assert lean.status is Status.SUCCESS and full.status is Status.SUCCESS
     assert lean.cost == pytest.approx(full.cost, rel=1e-4)
+
+
+def test_a_minimum_time_plan_ends_by_slsqp_from_the_sqp_s_point_at_slsqp_s_minimum(
+        ur10, monkeypatch):
+    """The duration is linear: the SQP's curvature model, all of it learned from the rows,
+    creeps near the end (through a via point with payload it stops above SLSQP's minimum
+    time), so that SLSQP ends the solve from the SQP's point."""
+    fastest = problem(ur10, Objective.TIME, Duration.free(), via=True)
+    runs = []
+    minimize = sqp.minimize
+
+    def counted(*args, **kwargs):
+        runs.append(None)
+        return minimize(*args, **kwargs)
+
+    monkeypatch.setattr(sqp, 'minimize', counted)
+    ours = plan(fastest)
+    theirs = plan(dataclasses.replace(fastest, options=dataclasses.replace(
+        fastest.options, solver='slsqp')))
+    assert ours.success and theirs.success, (ours.message, theirs.message)
+    assert runs, 'the SQP did not run'
+    assert ours.termination.startswith('converged (relative change of the objective')
+    assert ours.cost <= theirs.cost * (1 + 1e-6)
 
 
 def test_torque_limits_no_trajectory_can_hold_are_never_a_success(ur10):

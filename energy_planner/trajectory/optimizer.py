@@ -99,6 +99,15 @@ NEAR_FEASIBLE_TOLERANCE = 1e-4
 # P6 and pick-above-place-payload a tenth to two fifths fewer iterations, the same
 # plans within 2e-4).
 SQP_TOLERANCE = 1e-6
+# Minimum time: the duration is linear in x, so that the SQP's whole model of the
+# Lagrangian's curvature is learned from the rows, and its last iterates creep (the
+# minimum-time solve of the demo cell's task from home ends at the iteration limit, 3e-3
+# above SLSQP's minimum time). The SQP stops once the duration moves by less than
+# DURATION_F_TOLERANCE over its stall window, and SLSQP ends the solve from there.
+# Measured against SLSQP alone: a third of its time on the UR10 through a via point and
+# on the cell's tasks from home, 0.6 of it on P5, 0.8 on the cell's tasks from place;
+# the minimum times within 1e-4 of SLSQP's.
+DURATION_F_TOLERANCE = 1e-3
 HELD_START_TOLERANCE = 1e-2
 CONTINUATION_TOLERANCE = 1e-2
 CONTINUATION_FEASIBILITY = 1e-4
@@ -781,7 +790,8 @@ class TrajectoryOptimizer:
         convergence or ``deadline`` (time.monotonic()).
 
         The SQP (``_solve_sqp``) sees every row; ``cold``: x0 is no solution of a
-        neighbouring problem (it starts with a continuation stage).
+        neighbouring problem (it starts with a continuation stage). A minimum-time solve
+        goes on from the SQP's point with SLSQP (``DURATION_F_TOLERANCE``).
 
         For SLSQP the working set starts with the rows within WORKING_MARGIN (the velocity
         and acceleration hull rows: WORKING_MARGIN_HULL) of their limit at x0. A run that
@@ -804,12 +814,16 @@ class TrajectoryOptimizer:
         # itself: a solve that runs out of time in infeasible iterates returns it.
         best = _Incumbent()
         best.offer(self, x)
-        if uses_sqp(self.problem):
+        if self.problem.options.solver == 'sqp':
             candidate, reason = self._solve_sqp(x, deadline, feedback, cancel, counter, best,
                                                 cold)
             if candidate is not None:
                 best.offer(self, candidate)
-            return best.x, reason
+            if self.problem.objective is not Objective.TIME or best.x is None or \
+                    reason in ('canceled', 'time budget reached'):
+                return best.x, reason
+            # Minimum time: SLSQP ends it from the SQP's point (DURATION_F_TOLERANCE).
+            x = best.x
         self.set_working_set(x, WORKING_MARGIN,
                              WORKING_MARGIN_HULL.get(self.problem.objective, np.inf),
                              COLLISION_WORKING_BAND_M)
@@ -863,7 +877,9 @@ class TrajectoryOptimizer:
         nlp = _Nlp(self)
         x = x0
         epsilon = self.problem.options.smoothing_w
-        stages = [(epsilon, sqp.Options(tolerance=self.tolerance))]
+        stages = [(epsilon, sqp.Options(
+            tolerance=self.tolerance, f_tolerance=DURATION_F_TOLERANCE
+            if self.problem.objective is Objective.TIME else sqp.Options.f_tolerance))]
         if cold and epsilon < CONTINUATION_SMOOTHING_W and self.problem.objective in (
                 Objective.ENERGY_LOSS, Objective.ENERGY_LOSS_SHARED_BUS):
             stages.insert(0, (CONTINUATION_SMOOTHING_W, sqp.Options(
@@ -995,15 +1011,6 @@ class TrajectoryOptimizer:
             return last['x'], 'solver failure (an iterate with a NaN or an inf)', None
         except Exception as error:   # NLopt's failure types do not share a base class
             return last['x'], f'solver failure ({type(error).__name__}: {error})', None
-
-
-def uses_sqp(problem: TrajectoryProblem) -> bool:
-    """Whether a plan of ``problem`` runs the SQP: with ``options.solver == 'sqp'``, for
-    every objective but the duration. The duration is linear in x: the SQP's curvature
-    model has nothing to start from, and on the minimum-time solves of the cell's tasks
-    (a cost model's T₁) SLSQP converges in 33–54 evaluations where the SQP ends at its
-    iteration limit (docs/BENCHMARKS.md, solvers)."""
-    return problem.options.solver == 'sqp' and problem.objective is not Objective.TIME
 
 
 class _Nlp:

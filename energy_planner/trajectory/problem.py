@@ -133,7 +133,7 @@ class SolverOptions:
             for every robot that ships one: a plan that collides is worse than none.
         collision_margin_m: The clearance margin m [m], in (0, 1].
         solver: ``sqp``, the product's sequential quadratic programming (``sqp``; the
-            duration objective, linear, still by SLSQP: ``optimizer.uses_sqp``), or
+            duration objective, linear, ends by SLSQP from the SQP's point), or
             ``slsqp``, NLopt's SLSQP (the thesis's method).
         knot_placement: ``chebyshev-lobatto``, knots dense at each sector's ends, or
             ``uniform``, the thesis's (``spline.clamped_knots``).
