@@ -70,7 +70,7 @@ def residuals(optimizer, x, frozen=None):
                      motors.back_emf_constant * motors.gear_ratio * velocity)
         p = power.ravel()
         if frozen is None:
-            eps = problem.options.smoothing_w
+            eps = problem.smoothing_w
             root = np.sqrt(p * p + eps * eps)
             slope, bend = 0.5 * (1.0 + p / root), 0.5 * eps * eps / root ** 3
         found.append((T, slope, bend))

@@ -12,10 +12,12 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
+from energy_planner.errors import InvalidRequestError
 from energy_planner.problem_file import load_problem_file
 from energy_planner.resources import config_file
 from energy_planner.robot import Payload
 from energy_planner.trajectory import optimizer, sqp
+from energy_planner.trajectory.energy import DEFAULT_SMOOTHING_W
 from energy_planner.trajectory.objective import Objective
 from energy_planner.trajectory.optimizer import TrajectoryOptimizer, plan
 from energy_planner.trajectory.problem import (Duration, SolverOptions, TrajectoryProblem,
@@ -121,6 +123,18 @@ def test_the_lean_working_set_reaches_the_optimum_with_every_row(ur10, monkeypat
     assert not any(escapes)
     assert lean.status is Status.SUCCESS and full.status is Status.SUCCESS
     assert lean.cost == pytest.approx(full.cost, rel=1e-4)
+
+
+def test_the_smoothing_is_the_objective_s_unless_the_options_give_one(ur10):
+    per_joint = problem(ur10, Objective.ENERGY_LOSS, Duration.given(2.0))
+    bus = problem(ur10, Objective.ENERGY_LOSS_SHARED_BUS, Duration.given(2.0))
+    assert per_joint.smoothing_w == DEFAULT_SMOOTHING_W[Objective.ENERGY_LOSS]
+    assert bus.smoothing_w == DEFAULT_SMOOTHING_W[Objective.ENERGY_LOSS_SHARED_BUS]
+    assert TrajectoryOptimizer(bus).smoothing_w == bus.smoothing_w > per_joint.smoothing_w
+    given = dataclasses.replace(bus, options=dataclasses.replace(bus.options, smoothing_w=0.3))
+    assert given.smoothing_w == TrajectoryOptimizer(given).smoothing_w == 0.3
+    with pytest.raises(InvalidRequestError, match='smoothing_w'):
+        SolverOptions(smoothing_w=0.0)
 
 
 def test_a_minimum_time_plan_ends_by_slsqp_from_the_sqp_s_point_at_slsqp_s_minimum(

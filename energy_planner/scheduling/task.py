@@ -57,7 +57,7 @@ def cache_key(problem: TrajectoryProblem) -> str:
                 'max_interior_control_points': options.max_interior_control_points,
                 'refinement_tolerance': options.refinement_tolerance,
                 'quadrature_points': options.quadrature_points,
-                'smoothing_w': options.smoothing_w, 'hull_refinement': options.hull_refinement,
+                'smoothing_w': problem.smoothing_w, 'hull_refinement': options.hull_refinement,
                 'collision_margin_m': options.collision_margin_m
                 if problem.checks_collisions else None, 'solver': options.solver}
     return '/'.join((problem.robot.model_hash, task_hash(problem), problem.objective.value,

@@ -29,13 +29,16 @@ import numpy as np
 from energy_planner.robot import MotorParameters
 from energy_planner.trajectory.objective import Objective
 
-# ε [W]: the power below which σ departs visibly from max(·, 0). Where a motor switches
-# between drawing and regenerating, σ is stiff over |P| ≲ ε (σ'' = 1/(2ε) at P = 0), so
-# that the SQP's quadratic model holds only for steps that move those powers by about ε:
-# measured on the solvers benchmark's energy-loss plans against 0.05 W, 0.2 W takes 30–50 %
-# fewer SQP iterations (P4 84 → 44, P6 117 → 65, the demo cell's task 80 → 57) for exact
-# costs within +0.07 % (0.5 W: +0.24 %).
-DEFAULT_SMOOTHING_W = 0.2
+# ε [W] per objective: the power below which σ departs visibly from max(·, 0). Where a
+# motor switches between drawing and regenerating, σ is stiff over |P| ≲ ε (σ'' = 1/(2ε)
+# at P = 0), so that the SQP's quadratic model holds only for steps that move those powers
+# by about ε. Measured against 0.05 W on the solvers benchmark's energy-loss plans: 0.2 W
+# takes 30–50 % fewer SQP iterations (P4 84 → 44, P6 117 → 65, the demo cell's task
+# 80 → 57) for exact costs within +0.07 % (0.5 W: +0.24 %). On a shared bus σ smooths the
+# sum of every motor's power: on the demo cell's eight shared-bus tasks (from home and from
+# place, three durations and free) 1 W gives every exact cost below 0.2 W's (−0.1 … −23 %,
+# the free-duration plans reaching cheaper basins) in three quarters of the time.
+DEFAULT_SMOOTHING_W = {Objective.ENERGY_LOSS: 0.2, Objective.ENERGY_LOSS_SHARED_BUS: 1.0}
 # δ̃: half-width of the current-rate difference in normalized time.
 RATE_STEP = 1e-4
 
@@ -80,7 +83,7 @@ def motor_current(motors: MotorParameters, tau: np.ndarray, qdd: np.ndarray) -> 
 
 
 def energy_loss(motors: MotorParameters, tau, qd, qdd, duration: float, *,
-                shared_bus: bool, smoothing: float = DEFAULT_SMOOTHING_W,
+                shared_bus: bool, smoothing: float,
                 rate_step: float = RATE_STEP) -> IntegrandValue:
     """The (smoothed) electrical power drawn by the motors at N nodes.
 
@@ -88,6 +91,7 @@ def energy_loss(motors: MotorParameters, tau, qd, qdd, duration: float, *,
         tau, qd, qdd: At the N points t − δ, then the N points t + δ: shape (2N, dof).
         duration: T of the sector, so that δ = rate_step · T.
         shared_bus: Apply σ to the sum over joints instead of to every joint.
+        smoothing: ε of σ [W].
 
     With a = ∂P/∂i = 2 r i + l di/dt + kg G q̇ and b = ∂P/∂(di/dt) = l i, the power at
     a node depends on the currents at t ∓ δ through ∂P/∂i(t ∓ δ) = a/2 ∓ b/(2δ), and on

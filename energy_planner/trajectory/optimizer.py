@@ -365,7 +365,7 @@ class TrajectoryOptimizer:
         self._pin_data = self.robot.model.createData()
         self._pin_pool = pin.ModelPool(self.robot.model, 1)
         # ε of the energy-loss integrand: the problem's, but for a continuation stage.
-        self.smoothing_w = problem.options.smoothing_w
+        self.smoothing_w = problem.smoothing_w
         self._cache_x = self._values_x = None
         self._dynamics = None
         self._cache = None
@@ -876,7 +876,7 @@ class TrajectoryOptimizer:
 
         nlp = _Nlp(self)
         x = x0
-        epsilon = self.problem.options.smoothing_w
+        epsilon = self.problem.smoothing_w
         stages = [(epsilon, sqp.Options(
             tolerance=self.tolerance, f_tolerance=DURATION_F_TOLERANCE
             if self.problem.objective is Objective.TIME else sqp.Options.f_tolerance))]

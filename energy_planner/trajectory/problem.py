@@ -120,7 +120,8 @@ class SolverOptions:
         interior_control_points: k, free control points per sector and joint.
         quadrature_points: Gauss–Legendre points per sector.
         time_budget_s: Wall-clock limit of one plan.
-        smoothing_w: ε of the smooth max(·, 0) in the energy-loss integrands [W].
+        smoothing_w: ε of the smooth max(·, 0) in the energy-loss integrands [W], or None
+            for the objective's own (``TrajectoryProblem.smoothing_w``).
         starts: Number of initial guesses tried while the budget lasts (the cost landscape
             has several basins; ``trajectory.starts``); the best feasible result wins.
         hull_refinement: Knots inserted per knot span, plus one, before the convex-hull
@@ -147,7 +148,7 @@ class SolverOptions:
     interior_control_points: int = DEFAULT_INTERIOR_CONTROL_POINTS
     quadrature_points: int = DEFAULT_POINTS
     time_budget_s: float = 10.0
-    smoothing_w: float = DEFAULT_SMOOTHING_W
+    smoothing_w: float | None = None
     starts: int = 1
     hull_refinement: int = DEFAULT_HULL_REFINEMENT
     check_collisions: bool = True
@@ -164,7 +165,8 @@ class SolverOptions:
             raise InvalidRequestError('options.quadrature_points', 'must be in 2..200')
         if not (np.isfinite(self.time_budget_s) and self.time_budget_s > 0):
             raise InvalidRequestError('options.time_budget_s', 'must be > 0')
-        if not (np.isfinite(self.smoothing_w) and self.smoothing_w > 0):
+        if self.smoothing_w is not None and not (np.isfinite(self.smoothing_w) and
+                                                 self.smoothing_w > 0):
             raise InvalidRequestError('options.smoothing_w', 'must be > 0')
         if self.starts < 1:
             raise InvalidRequestError('options.starts', 'must be >= 1')
@@ -235,6 +237,15 @@ class TrajectoryProblem:
     @property
     def n_sectors(self) -> int:
         return len(self.waypoints) - 1
+
+    @property
+    def smoothing_w(self) -> float:
+        """ε of the energy-loss integrands [W]: ``options.smoothing_w``, or the objective's
+        default (``energy.DEFAULT_SMOOTHING_W``; the per-joint one for the objectives
+        without σ)."""
+        if self.options.smoothing_w is not None:
+            return self.options.smoothing_w
+        return DEFAULT_SMOOTHING_W.get(self.objective, DEFAULT_SMOOTHING_W[Objective.ENERGY_LOSS])
 
     @cached_property
     def spline(self) -> SectorSpline:
