@@ -108,6 +108,8 @@ SQP_TOLERANCE = 1e-6
 # on the cell's tasks from home, 0.6 of it on P5, 0.8 on the cell's tasks from place;
 # the minimum times within 1e-4 of SLSQP's.
 DURATION_F_TOLERANCE = 1e-3
+# Stopping reasons after which a solve goes on with no further run.
+_NO_FURTHER = ('canceled', 'time budget reached')
 HELD_START_TOLERANCE = 1e-2
 CONTINUATION_TOLERANCE = 1e-2
 CONTINUATION_FEASIBILITY = 1e-4
@@ -820,7 +822,7 @@ class TrajectoryOptimizer:
             if candidate is not None:
                 best.offer(self, candidate)
             if self.problem.objective is not Objective.TIME or best.x is None or \
-                    reason in ('canceled', 'time budget reached'):
+                    reason in _NO_FURTHER:
                 return best.x, reason
             # Minimum time: SLSQP ends it from the SQP's point (DURATION_F_TOLERANCE).
             x = best.x
@@ -840,7 +842,7 @@ class TrajectoryOptimizer:
                 self.set_working_set(escaped, GROWTH_MARGIN,
                                      collision_band_m=COLLISION_GROWTH_BAND_M)
                 continue
-            if candidate is None or reason in ('canceled', 'time budget reached') or \
+            if candidate is None or reason in _NO_FURTHER or \
                     not self.set_working_set(x, GROWTH_MARGIN,
                                              collision_band_m=COLLISION_GROWTH_BAND_M):
                 return best.x, reason
