@@ -103,11 +103,13 @@ SQP_TOLERANCE = 1e-6
 # Lagrangian's curvature is learned from the rows, and its last iterates creep (the
 # minimum-time solve of the demo cell's task from home ends at the iteration limit, 3e-3
 # above SLSQP's minimum time). The SQP stops once the duration moves by less than
-# DURATION_F_TOLERANCE over its stall window, and SLSQP ends the solve from there.
+# DURATION_F_TOLERANCE over DURATION_STALL_ITERATIONS, and SLSQP ends the solve from
+# there.
 # Measured against SLSQP alone: a third of its time on the UR10 through a via point and
 # on the cell's tasks from home, 0.6 of it on P5, 0.8 on the cell's tasks from place;
 # the minimum times within 1e-4 of SLSQP's.
 DURATION_F_TOLERANCE = 1e-3
+DURATION_STALL_ITERATIONS = 5
 # Stopping reasons after which a solve goes on with no further run.
 _NO_FURTHER = ('canceled', 'time budget reached')
 HELD_START_TOLERANCE = 1e-2
@@ -880,8 +882,10 @@ class TrajectoryOptimizer:
         x = x0
         epsilon = self.problem.smoothing_w
         stages = [(epsilon, sqp.Options(
-            tolerance=self.tolerance, f_tolerance=DURATION_F_TOLERANCE
-            if self.problem.objective is Objective.TIME else sqp.Options.f_tolerance))]
+            tolerance=self.tolerance, f_tolerance=DURATION_F_TOLERANCE,
+            stall_iterations=DURATION_STALL_ITERATIONS)
+            if self.problem.objective is Objective.TIME else
+            sqp.Options(tolerance=self.tolerance))]
         if cold and epsilon < CONTINUATION_SMOOTHING_W and self.problem.objective in (
                 Objective.ENERGY_LOSS, Objective.ENERGY_LOSS_SHARED_BUS):
             stages.insert(0, (CONTINUATION_SMOOTHING_W, sqp.Options(

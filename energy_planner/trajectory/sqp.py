@@ -62,8 +62,6 @@ PENALTY_FLOOR = 1e-3
 ELASTIC_MARGIN = 0.1
 # The smallest step bound the line search leaves (rad, s).
 MIN_STEP_BOUND = 1e-4
-# Iterations over which an unchanged objective ends the iteration (``_stalled``).
-STALL_ITERATIONS = 5
 # Rows further than this from their limit (as ratio − 1) stay out of the QP subproblem.
 ROW_MARGIN = 0.3
 # Q₀ = this × (tr H / n) I: positive definite, small against H; Q₀ = I without H (a
@@ -104,14 +102,17 @@ class Options:
     shrinks to the step the line search took where it cut one (a trust region in the
     ∞-norm, adapted by the line search), and doubles after a full step.
 
-    ``f_tolerance`` (``_stalled``): a millionth of the objective over
-    STALL_ITERATIONS iterations, far below what any reported cost resolves. Measured on
-    the solvers benchmark and the demo cell's tasks: 1e-10 let creeping iterations (steps
-    of 1e-4 rad, each taking 4e-7 of the cost off) run to the iteration limit; 1e-6
-    ends them with costs within 2e-6 of theirs."""
+    ``f_tolerance`` (``_stalled``): 3·10⁻⁵ of the objective over ``stall_iterations`` = 2
+    iterations. Measured on the solvers benchmark's plans, the same refined to k = 16, the
+    own problems and 16 tasks of the demo cell (52 plans) against 10⁻⁶ over 5 iterations:
+    19 % fewer iterations in all (P1 20 → 10, P5 52 → 36, P5 refined to k = 16 207 →
+    131), every cost within +0.006 % … −0.18 % of its own: the creeping tail that the
+    wider test let run takes 10⁻⁵ of the cost off per iteration. 10⁻¹⁰ let creeping
+    iterations run to the iteration limit."""
 
     tolerance: float = 1e-6
-    f_tolerance: float = 1e-6
+    f_tolerance: float = 3e-5
+    stall_iterations: int = 2
     feasibility_tolerance: float = 1e-7
     max_iterations: int = 200
     max_step: float = 1.0
@@ -265,13 +266,13 @@ def minimize(nlp: Nlp, x0: np.ndarray, options: Options = Options(), *,
 
 def _stalled(history, options: Options) -> bool:
     """The objective has changed by at most ``f_tolerance`` (relative) over the last
-    STALL_ITERATIONS iterations, all feasible: where the curvature model misses a
+    ``stall_iterations`` iterations, all feasible: where the curvature model misses a
     direction (a negative curvature of the Lagrangian that Q ⪰ 0 cannot represent), the
     KKT residual can stay above its tolerance while the iterates creep, each moving the
     objective by less than the model's over-estimated curvature lets it."""
-    if len(history) <= STALL_ITERATIONS:
+    if len(history) <= options.stall_iterations:
         return False
-    recent = history[-STALL_ITERATIONS - 1:]
+    recent = history[-options.stall_iterations - 1:]
     f = np.array([h[0] for h in recent])
     violations = np.array([h[1] for h in recent])
     return bool(np.all(violations <= options.feasibility_tolerance) and
