@@ -150,6 +150,37 @@ def test_the_subproblem_multipliers_satisfy_stationarity_and_rows_left_out_have_
     np.testing.assert_allclose(again.d, step.d, atol=1e-9)
 
 
+def test_a_correction_is_the_subproblem_solved_anew_with_the_rows_new_values():
+    """``correct`` reuses the last solve's factorization and changes only the rows'
+    bounds: its step is that of a fresh solve of the same subproblem with the new values
+    (here moving rows on and off their limits), and after an elastic solve it has none."""
+    rng = np.random.default_rng(5)
+    n, m = 8, 14
+    root = rng.standard_normal((n, n))
+    hessian = root @ root.T + np.eye(n)
+    gradient = rng.standard_normal(n)
+    jacobian = rng.standard_normal((m, n))
+    c = -np.abs(rng.standard_normal(m)) * 0.05
+    a_eq, b_eq = rng.standard_normal((1, n)), np.array([0.1])
+    x = np.zeros(n)
+    rows = np.arange(m) % 4 != 1
+    bounds = (np.full(n, -1.0), np.full(n, 1.0), a_eq, b_eq)
+    sub = qp.Subproblem(n, *bounds)
+    sub.solve(hessian, gradient, c, jacobian, x, rows)
+    moved = c + rng.uniform(-0.3, 0.1, m)
+    corrected = sub.correct(moved)
+    fresh = qp.Subproblem(n, *bounds).solve(hessian, gradient, moved, jacobian, x, rows)
+    assert not fresh.elastic
+    np.testing.assert_allclose(corrected.d, fresh.d, atol=1e-9)
+    np.testing.assert_allclose(corrected.multipliers, fresh.multipliers, atol=1e-9)
+    assert np.all(moved[rows] + jacobian[rows] @ corrected.d <= 1e-7)
+    contradicting = qp.Subproblem(2, np.full(2, -10.0), np.full(2, 10.0), np.zeros((0, 2)),
+                                  np.zeros(0))
+    assert contradicting.solve(np.eye(2), np.zeros(2), np.array([1.0, 1.0]),
+                               np.array([[1.0, 0.0], [-1.0, 0.0]]), np.zeros(2)).elastic
+    assert contradicting.correct(np.array([-1.0, -1.0])) is None
+
+
 def test_a_linearization_without_a_feasible_step_is_solved_in_its_elastic_form():
     """Rows d₀ ≤ −1 and −d₀ ≤ −1 contradict each other: the elastic step balances them."""
     sub = qp.Subproblem(2, np.full(2, -10.0), np.full(2, 10.0), np.zeros((0, 2)), np.zeros(0))

@@ -6,7 +6,9 @@
 DAQP (Arnström, Bemporad, Axehill 2022) factors B once and works on the dual, adding
 and removing one row at a time; it is started from the active set of the previous
 subproblem, which near convergence is the final one, so that most subproblems end after
-a few pivots. Chosen by measurement against proxsuite, piqp, OSQP and quadprog on the
+a few pivots. The second-order correction of a step (``Subproblem.correct``) changes only
+the rows' bounds, so that it reuses the factorization of B and of the rows (most of a
+solve's time at a hundred variables and more) and the working set where the step ended. Chosen by measurement against proxsuite, piqp, OSQP and quadprog on the
 subproblems of the reference problems (docs/BENCHMARKS.md, "QP subproblem").
 
 Where the linearized rows admit no step (far from feasibility, or within a short step
@@ -62,6 +64,8 @@ class Subproblem:
         self.b_eq = b_eq
         self._active_bounds = np.zeros(size, bool)
         self._active_rows = None
+        # The DAQP workspace of the last solve with its bounds, while it held its rows.
+        self._model = None
 
     def active_rows(self, m: int) -> np.ndarray:
         """The rows active in the last solve (none before the first)."""
@@ -89,16 +93,43 @@ class Subproblem:
         sense[n + m:] = EQUALITY
         sense[:n][self._active_bounds] = ACTIVE
         sense[n:n + m][self.active_rows(m_all)[rows]] = ACTIVE
-        d, _, flag, info = daqp.solve(h, gradient, np.ascontiguousarray(a), upper, lower,
-                                      sense)
+        model = daqp.Model()
+        flag, _ = model.setup(h, gradient, np.ascontiguousarray(a), upper, lower, sense)
+        if flag >= 0:
+            d, _, flag, info = model.solve()
         elastic = flag not in DAQP_OPTIMAL
+        self._model = None if elastic else (model, rows, upper, lower)
         if elastic:
             d, flag, lam = self._elastic(h, gradient, c_in, a, upper, lower, sense)
             if flag not in DAQP_OPTIMAL:
                 return None
         else:
             lam = np.asarray(info['lam'])
-        multipliers = np.zeros(m_all)
+        return self._step(d, lam, rows, elastic)
+
+    def correct(self, c: np.ndarray) -> Step | None:
+        """The last subproblem with the rows' values c in place of its own (the same B,
+        gradient, Jacobian and x): the second-order correction of its step. DAQP keeps
+        the factorizations and starts from the working set the last solve ended in.
+        None where the last subproblem was elastic or this one has no solution."""
+        if self._model is None:
+            return None
+        model, rows, upper, lower = self._model
+        n, m = self.size, int(rows.sum())
+        upper = upper.copy()
+        upper[n:n + m] = -c[rows]
+        if model.update(bupper=upper, blower=lower) < 0:
+            return None
+        d, _, flag, info = model.solve()
+        if flag not in DAQP_OPTIMAL:
+            return None
+        return self._step(d, np.asarray(info['lam']), rows, False)
+
+    def _step(self, d, lam, rows, elastic) -> Step:
+        """The Step of DAQP's solution d and multipliers lam (bounds, rows, equalities),
+        and the active set it leaves for the next solve."""
+        n, m = self.size, int(rows.sum())
+        multipliers = np.zeros(len(rows))
         multipliers[rows] = lam[n:n + m]
         self._active_bounds = lam[:n] != 0.0
         self._active_rows = multipliers != 0.0
