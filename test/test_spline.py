@@ -200,6 +200,25 @@ def test_evaluation_matrix_is_basis_times_hull_points(k):
 
 # --- initial guess ---------------------------------------------------------------------
 
+
+
+def test_an_evaluation_matrix_is_kept_read_only_for_equal_splines_and_its_own_points():
+    """The cache of ``evaluation_matrix`` is keyed by the points themselves: equal
+    splines share a matrix, other points (even a rounding apart) get their own, and no
+    caller can change a shared one."""
+    s = np.linspace(0.0, 1.0, 41)
+    first = SectorSpline(4).evaluation_matrix(s, 1)
+    assert SectorSpline(4).evaluation_matrix(s.copy(), 1) is first
+    with pytest.raises(ValueError):
+        first[0, 0] = 1.0
+    nudged = s.copy()
+    nudged[20] = np.nextafter(nudged[20], 1.0)
+    other = SectorSpline(4).evaluation_matrix(nudged, 1)
+    assert other is not first
+    knots = SectorSpline(4).knots[1:-1]
+    assert_allclose(other, basis_matrix(knots, ORDER - 1, nudged) @
+                    SectorSpline(4).hull_matrix(1), rtol=0, atol=1e-12)
+    assert SectorSpline(4).evaluation_matrix(s, 2) is not first
 @pytest.mark.parametrize('k', INTERIOR_COUNTS)
 def test_initial_interior_follows_the_quintic_through_the_boundary_rows(k):
     """From rest to rest, the guess is the minimum-jerk motion 10s³ − 15s⁴ + 6s⁵ within

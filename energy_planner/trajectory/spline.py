@@ -39,6 +39,9 @@ ORDER = 4            # p: cubic B-splines, so that q̈ is continuous (thesis 3.5
 KNOT_PLACEMENTS = ('chebyshev-lobatto', 'uniform')    # interior knots, ``clamped_knots``
 DEFAULT_KNOT_PLACEMENT = 'chebyshev-lobatto'
 BOUNDARY_ROWS = 3    # reduced coordinates fixed by each end's (q, q̇, q̈)
+# Evaluation matrices kept per spline and derivative (``SectorSpline.evaluation_matrix``):
+# at most 2001 × 22 values each.
+EVALUATION_CACHE_SIZE = 32
 
 
 def clamped_knots(n_control: int, order: int = ORDER,
@@ -182,10 +185,21 @@ class SectorSpline:
         return (basis_matrix(knots, ORDER - r, np.array([s])) @ self.derivative_maps[r])[0]
 
     def evaluation_matrix(self, s: np.ndarray, r: int) -> np.ndarray:
-        """A_r = N_r(s) D_r Z, shape (len(s), m): q̃^(r)(s) = A_r z."""
+        """A_r = N_r(s) D_r Z, shape (len(s), m): q̃^(r)(s) = A_r z.
+
+        Read-only, and kept for the EVALUATION_CACHE_SIZE points s last asked for of
+        equal splines: the quadrature nodes, the referee's grid of a one-sector plan and
+        the initial guesses' samples are the same in every plan of a k."""
+        s = np.ascontiguousarray(np.atleast_1d(s), dtype=float)
+        return self._evaluation_matrix(s.tobytes(), r)
+
+    @lru_cache(maxsize=EVALUATION_CACHE_SIZE)
+    def _evaluation_matrix(self, s: bytes, r: int) -> np.ndarray:
         knots = self.knots[r:len(self.knots) - r] if r else self.knots
-        return basis_matrix(knots, ORDER - r, s) @ self.derivative_maps[r] @ \
-            self.reduced_to_control
+        matrix = basis_matrix(knots, ORDER - r, np.frombuffer(s)) @ \
+            self.derivative_maps[r] @ self.reduced_to_control
+        matrix.setflags(write=False)
+        return matrix
 
     @lru_cache(maxsize=None)
     def hull_matrix(self, r: int, refinement: int = 1) -> np.ndarray:
