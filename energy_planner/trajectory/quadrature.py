@@ -8,7 +8,7 @@ rule is exact for polynomials of degree 2n − 1; the thesis found n = 25 … 35
 from __future__ import annotations
 
 from dataclasses import dataclass
-from functools import cached_property
+from functools import lru_cache
 
 import numpy as np
 
@@ -25,17 +25,22 @@ class GaussLegendre:
         if self.n_points < 1:
             raise ValueError('quadrature needs at least one point')
 
-    @cached_property
-    def _rule(self) -> tuple[np.ndarray, np.ndarray]:
-        x, w = np.polynomial.legendre.leggauss(self.n_points)
-        return (x + 1.0) / 2.0, w / 2.0
-
     @property
     def nodes(self) -> np.ndarray:
-        """s_k ∈ (0, 1), shape (n,)."""
-        return self._rule[0]
+        """s_k ∈ (0, 1), shape (n,), read-only."""
+        return _rule(self.n_points)[0]
 
     @property
     def weights(self) -> np.ndarray:
-        """w_k, shape (n,); they sum to 1."""
-        return self._rule[1]
+        """w_k, shape (n,), read-only; they sum to 1."""
+        return _rule(self.n_points)[1]
+
+
+@lru_cache(maxsize=None)
+def _rule(n_points: int) -> tuple[np.ndarray, np.ndarray]:
+    """(s_k, w_k) of the n-point rule, computed once per n for every plan."""
+    x, w = np.polynomial.legendre.leggauss(n_points)
+    nodes, weights = (x + 1.0) / 2.0, w / 2.0
+    nodes.setflags(write=False)
+    weights.setflags(write=False)
+    return nodes, weights
