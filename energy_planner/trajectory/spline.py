@@ -39,8 +39,9 @@ ORDER = 4            # p: cubic B-splines, so that q̈ is continuous (thesis 3.5
 KNOT_PLACEMENTS = ('chebyshev-lobatto', 'uniform')    # interior knots, ``clamped_knots``
 DEFAULT_KNOT_PLACEMENT = 'chebyshev-lobatto'
 BOUNDARY_ROWS = 3    # reduced coordinates fixed by each end's (q, q̇, q̈)
-# Evaluation matrices kept per spline and derivative (``SectorSpline.evaluation_matrix``):
-# at most 2001 × 22 values each.
+# Evaluation matrices kept over all splines (``SectorSpline.evaluation_matrix``): the
+# largest, of a plan's collision samples (at most 4,000 rows of k + 6 columns), take 0.7 MB
+# at k = 16, so that the cache stays below 25 MB.
 EVALUATION_CACHE_SIZE = 32
 
 
