@@ -6,10 +6,12 @@
 DAQP (Arnström, Bemporad, Axehill 2022) factors B once and works on the dual, adding
 and removing one row at a time; it is started from the active set of the previous
 subproblem, which near convergence is the final one, so that most subproblems end after
-a few pivots. The second-order correction of a step (``Subproblem.correct``) changes only
-the rows' bounds, so that it reuses the factorization of B and of the rows (most of a
-solve's time at a hundred variables and more) and the working set where the step ended. Chosen by measurement against proxsuite, piqp, OSQP and quadprog on the
-subproblems of the reference problems (docs/BENCHMARKS.md, "QP subproblem").
+a few pivots. Chosen by measurement against proxsuite, piqp, OSQP and quadprog on the
+subproblems of the reference problems (docs/BENCHMARKS.md, "QP subproblem"). The
+second-order correction of a step (``Subproblem.correct``) changes only the rows' bounds,
+so that it reuses the factorizations of B and of the rows (most of a solve's time at a
+hundred variables and more: 5 of 5.5 ms at P5 refined to k = 16) and the working set
+where the step ended.
 
 Where the linearized rows admit no step (far from feasibility, or within a short step
 bound), the subproblem is solved in its elastic form: a slack t_i ≥ 0 per inequality row,
