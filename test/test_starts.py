@@ -55,6 +55,25 @@ def test_a_free_duration_plan_is_no_dearer_than_the_plan_at_the_guess_s_duration
     assert free.cost <= held.cost * (1 + 1e-9)
 
 
+def test_a_held_duration_start_is_a_start_only_and_costs_no_dense_check(ur10, monkeypatch):
+    """The held solves give the free plan its starts; the independent dense check (and
+    its refinement rounds) is the free plan's alone: no check runs on a held problem."""
+    from energy_planner.trajectory import optimizer
+    problem = dataclasses.replace(via_problem(ur10), options=dataclasses.replace(
+        via_problem(ur10).options, starts=2))
+    checked = []
+    check = optimizer.check
+
+    def recorded(checked_problem, *args, **kwargs):
+        checked.append(checked_problem)
+        return check(checked_problem, *args, **kwargs)
+
+    monkeypatch.setattr(optimizer, 'check', recorded)
+    free = plan(problem)
+    assert free.success, free.message
+    assert checked and all(p is problem for p in checked)
+
+
 def test_perturbed_starts_are_reproducible_and_within_the_bounds(ur10):
     problem = via_problem(ur10)
     layout = problem.layout

@@ -1214,12 +1214,15 @@ def _plan(problem: TrajectoryProblem, *, initial=None,
 
 def _held_durations_starts(problem: TrajectoryProblem, deadline: float, feedback, cancel,
                            counter) -> list[np.ndarray]:
-    """The first starts of a problem with free durations (``starts``): x of the plans of
+    """The first starts of a problem with free durations (``starts``): x of the solves of
     the same problem with the durations held of the initial guess and, for the next
     ``options.starts`` − 1 (at most one per free sector), of the guess stretched in one
-    sector; none where no duration is free. A plan that found nothing acceptable gives no
-    start. Their evaluations count and are reported as this problem's (their iterates
-    mapped onto this layout)."""
+    sector; none where no duration is free. Each is a start only: solved to
+    HELD_START_TOLERANCE on its own rows, without the dense check and its refinement
+    rounds, which the plan's own solve from it has (one check less per start: 3 ms of
+    P2's plan, 160 ms of a demo cell task's). A solve that ends without a point within
+    its rows gives no start. Their evaluations count and are reported as this problem's
+    (their iterates mapped onto this layout)."""
     layout = problem.layout
     guess = layout.initial_guess()
     free = [s for s, i in enumerate(layout.duration) if i is not None]
@@ -1230,8 +1233,10 @@ def _held_durations_starts(problem: TrajectoryProblem, deadline: float, feedback
         held = starts.held_durations(problem, x)
         if held is None or time.monotonic() >= deadline:
             break
-        held = dataclasses.replace(held, options=dataclasses.replace(
-            held.options, starts=1, time_budget_s=max(deadline - time.monotonic(), 1e-3)))
+        try:
+            optimizer = TrajectoryOptimizer(held, tolerance=HELD_START_TOLERANCE)
+        except _Infeasible:
+            continue
 
         def mapped(x_held: np.ndarray, held=held) -> np.ndarray:
             return layout.warm_start(held.layout.reduced(x_held), held.layout.durations(x_held))
@@ -1240,11 +1245,13 @@ def _held_durations_starts(problem: TrajectoryProblem, deadline: float, feedback
             feedback(dataclasses.replace(progress, x=None if progress.x is None
                                          else mapped(progress.x)))
 
-        result = _plan(held, feedback=relayed if feedback else None, cancel=cancel,
-                       tolerance=HELD_START_TOLERANCE)
-        counter[0] += result.iterations
-        if result.success:
-            out.append(mapped(result.decision))
+        x_held, termination = optimizer.solve(
+            held.layout.initial_guess(), deadline, feedback=relayed if feedback else None,
+            cancel=cancel, counter=counter)
+        if termination == 'canceled':
+            break
+        if x_held is not None:
+            out.append(mapped(x_held))
     return out
 
 
