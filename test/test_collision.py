@@ -181,6 +181,35 @@ def test_incremental_distances_are_exact_below_the_threshold_and_lower_bounds_ab
     assert max(computed[i] for i in (1, 4, 6, 7)) < len(sample) / 2
 
 
+def test_a_clearance_check_bounds_what_it_leaves_out_and_finds_every_pair_s_minimum(ur10):
+    """``bounded_distances`` along a smooth motion sampled finely (the minima fall between
+    the computed samples): every entry at most its exact distance, each pair's minimum and
+    where it lies those of all distances, and most entries never computed."""
+    geometry = CollisionGeometry(moved(ur10), OBSTACLES)
+    s = np.linspace(0.0, 1.0, 403)[:, None]
+    q = A + (B - A) * (3 * s ** 2 - 2 * s ** 3) + 0.4 * np.sin(7.0 * s) * np.array(
+        [1.0, -0.6, 0.8, 0.5, 0.3, -1.0])
+    computed = []
+    original = geometry.pair_distances
+
+    def counting(q_, rows_sample, rows_pair):
+        computed.append(len(rows_sample))
+        return original(q_, rows_sample, rows_pair)
+
+    geometry.pair_distances = counting
+    bounded = geometry.bounded_distances(q)
+    exact = geometry.distance_values(q)
+    assert np.all(bounded <= exact + 1e-9)
+    np.testing.assert_allclose(bounded.min(axis=0), exact.min(axis=0), rtol=0, atol=1e-9)
+    np.testing.assert_array_equal(bounded.argmin(axis=0), exact.argmin(axis=0))
+    between = exact.argmin(axis=0) % 8 != 0
+    assert between.sum() >= geometry.n_pairs // 2, 'the minima should lie between samples'
+    assert 0 < sum(computed) < exact.size / 4
+    found = geometry.clearance(q)
+    assert found.distance == pytest.approx(exact.min(), abs=1e-9)
+    assert found.sample == np.unravel_index(exact.argmin(), exact.shape)[0]
+
+
 def test_samples_are_dense_enough_for_the_velocity_limits(ur10):
     geometry = CollisionGeometry(ur10)
     n = geometry.samples_per_sector(2.0, 0.02)

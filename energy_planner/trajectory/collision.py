@@ -57,6 +57,9 @@ from energy_planner.geometry import BOX, Capsule
 # Tolerance of coal's GJK (box and cylinder pairs) [m]: far below the finite-difference
 # steps and tolerances of the gradients.
 GJK_TOLERANCE_M = 1e-10
+# A clearance check computes every distance at every this-many-th sample and bounds the
+# others from them (``CollisionGeometry.bounded_distances``).
+CLEARANCE_STRIDE = 8
 
 
 # --- distances ------------------------------------------------------------------------------
@@ -247,14 +250,48 @@ class CollisionGeometry:
         return max(int(math.ceil(duration * v / (2.0 * margin))) + 1, 2)
 
     def clearance(self, q: np.ndarray, t: np.ndarray | None = None) -> Clearance:
-        """The minimum distance over samples ``q`` (N, dof) and every pair. The witness
+        """The minimum distance over samples ``q`` (N, dof) and every pair, and each pair's
+        (``bounded_distances``: exact, without computing every distance). The witness
         points are read at the minimum's sample only (reading them at every sample and
         pair took six times as long as the distances)."""
         def witness(k, i):
             pin.computeDistances(self.model, self.data, self.geometry, self.geometry_data, q[k])
             r = self._results[i]
             return r.getNearestPoint1(), r.getNearestPoint2()
-        return _clearance(self.distance_values(q), witness, self.names, t)
+        return _clearance(self.bounded_distances(q), witness, self.names, t)
+
+    def bounded_distances(self, q: np.ndarray) -> np.ndarray:
+        """d of every pair at configurations ``q`` (N, dof), shape (N, P), or a lower bound
+        of it that is no less than the pair's minimum over the samples: the per-pair
+        minima, where they lie and the overall one are those of ``distance_values``.
+
+        The distances at every CLEARANCE_STRIDE-th sample (and the last) are computed; an
+        entry between two of them, k̲ < k < k̄, is bounded by the module docstring's
+        |d_p(q) − d_p(q̂)| ≤ Σ_j ρ_pj |q_j − q̂_j| from both,
+
+            d_p(q_k) ≥ max(d_p(q_k̲) − Σ_j ρ_pj |q_kj − q_k̲j|, d_p(q_k̄) − …),
+
+        and computed only where that bound is below the pair's least distance at the
+        computed samples: an entry left out cannot be below its pair's minimum. On the dense
+        checks of four demo cell tasks: 146 ms against 557 ms for every distance (a
+        stride of 4: 204 ms, 16: 142 ms, 32: 161 ms)."""
+        q = np.asarray(q, dtype=float)
+        n = len(q)
+        if n <= 2 or not self.n_pairs:
+            return self.distance_values(q)
+        coarse = np.unique(np.r_[np.arange(0, n, CLEARANCE_STRIDE), n - 1])
+        out = np.empty((n, self.n_pairs))
+        out[coarse] = self.distance_values(q[coarse])
+        between = np.setdiff1d(np.arange(n), coarse)
+        after = coarse[np.searchsorted(coarse, between)]
+        before = coarse[np.searchsorted(coarse, between) - 1]
+        bound = np.maximum(out[before] - np.abs(q[between] - q[before]) @ self._lever.T,
+                           out[after] - np.abs(q[between] - q[after]) @ self._lever.T)
+        least = out[coarse].min(axis=0)
+        rows, pairs = np.nonzero(~(bound >= least))      # NaN (a NaN in q) is computed
+        bound[rows, pairs] = self.pair_distances(q, between[rows], pairs)
+        out[between] = bound
+        return out
 
 
 class IncrementalDistances:
