@@ -1224,8 +1224,10 @@ def _held_durations_starts(problem: TrajectoryProblem, deadline: float, feedback
     its rows gives no start. Their evaluations count and are reported as this problem's
     (their iterates mapped onto this layout)."""
     layout = problem.layout
-    guess = layout.initial_guess()
     free = [s for s, i in enumerate(layout.duration) if i is not None]
+    if not free:
+        return []
+    guess = layout.initial_guess()
     guesses = [guess] + [starts.stretched(layout, guess, s)
                          for s in free[:max(problem.options.starts - 1, 0)]]
     out = []

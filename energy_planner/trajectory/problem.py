@@ -504,7 +504,12 @@ class DecisionLayout:
         """A smooth start: positions of free waypoints between their neighbours, sector
         durations in proportion to rest-to-rest minimum times (twice those where the
         total is free), velocities by finite differences, zero accelerations, interior
-        control points evenly between the boundary ones."""
+        control points evenly between the boundary ones. Computed once per layout (a plan
+        asks for it up to three times); each call returns a copy."""
+        return self._initial_guess.copy()
+
+    @cached_property
+    def _initial_guess(self) -> np.ndarray:
         problem, robot = self.problem, self.problem.robot
         waypoints = problem.waypoints
         x = np.zeros(self.size)
