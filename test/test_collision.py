@@ -146,6 +146,20 @@ def test_clearance_rows_jacobian_matches_central_differences(ur10, monkeypatch):
     np.testing.assert_allclose(ev.inequality_jacobian / scale, numeric / scale, atol=1e-5)
 
 
+def counting_pair_distances(geometry):
+    """A list that grows by the number of entries of every ``pair_distances`` call of
+    ``geometry`` from now on."""
+    computed = []
+    original = geometry.pair_distances
+
+    def counting(q, rows_sample, rows_pair):
+        computed.append(len(rows_sample))
+        return original(q, rows_sample, rows_pair)
+
+    geometry.pair_distances = counting
+    return computed
+
+
 def test_incremental_distances_are_exact_below_the_threshold_and_lower_bounds_above(ur10):
     """Along a random walk of the samples' configurations, with steps from 1e-4 to 0.3 rad,
     every entry is at most its exact distance, equal to it wherever that is below the
@@ -157,14 +171,7 @@ def test_incremental_distances_are_exact_below_the_threshold_and_lower_bounds_ab
     pair = np.tile(np.arange(geometry.n_pairs), n)
     threshold = 0.15
     distances = IncrementalDistances(geometry, sample, pair, threshold)
-    computed = []
-    original = geometry.pair_distances
-
-    def counting(q, rows_sample, rows_pair):
-        computed.append(len(rows_sample))
-        return original(q, rows_sample, rows_pair)
-
-    geometry.pair_distances = counting
+    computed = counting_pair_distances(geometry)
     q = rng.uniform(-2.0, 2.0, (n, 6))
     near = 0
     for step in [0.3, 1e-4, 0.1, 1e-3, 1e-4, 0.03, 1e-4, 1e-4]:
@@ -189,14 +196,7 @@ def test_a_clearance_check_bounds_what_it_leaves_out_and_finds_every_pair_s_mini
     s = np.linspace(0.0, 1.0, 403)[:, None]
     q = A + (B - A) * (3 * s ** 2 - 2 * s ** 3) + 0.4 * np.sin(7.0 * s) * np.array(
         [1.0, -0.6, 0.8, 0.5, 0.3, -1.0])
-    computed = []
-    original = geometry.pair_distances
-
-    def counting(q_, rows_sample, rows_pair):
-        computed.append(len(rows_sample))
-        return original(q_, rows_sample, rows_pair)
-
-    geometry.pair_distances = counting
+    computed = counting_pair_distances(geometry)
     bounded = geometry.bounded_distances(q)
     exact = geometry.distance_values(q)
     assert np.all(bounded <= exact + 1e-9)

@@ -126,15 +126,22 @@ def test_a_callback_stops_and_a_past_deadline_ends_the_iteration():
     assert late.termination == 'time budget reached' and late.iterations == 0
 
 
-def test_the_subproblem_multipliers_satisfy_stationarity_and_rows_left_out_have_none():
-    rng = np.random.default_rng(3)
-    n, m = 6, 12
+def random_subproblem(rng, n, m, depth):
+    """B ≻ 0, g, ∇c, c (every row holding, by up to ``depth``) and A_eq (one row) of a
+    random QP subproblem in n variables with m rows."""
     root = rng.standard_normal((n, n))
     hessian = root @ root.T + np.eye(n)
     gradient = rng.standard_normal(n)
     jacobian = rng.standard_normal((m, n))
-    c = -np.abs(rng.standard_normal(m)) * 0.1
-    a_eq, b_eq = rng.standard_normal((1, n)), np.array([0.2])
+    c = -np.abs(rng.standard_normal(m)) * depth
+    return hessian, gradient, jacobian, c, rng.standard_normal((1, n))
+
+
+def test_the_subproblem_multipliers_satisfy_stationarity_and_rows_left_out_have_none():
+    n, m = 6, 12
+    hessian, gradient, jacobian, c, a_eq = random_subproblem(np.random.default_rng(3), n, m,
+                                                             0.1)
+    b_eq = np.array([0.2])
     x = np.zeros(n)
     sub = qp.Subproblem(n, np.full(n, -1.0), np.full(n, 1.0), a_eq, b_eq)
     rows = np.arange(m) % 3 != 0
@@ -156,12 +163,8 @@ def test_a_correction_is_the_subproblem_solved_anew_with_the_rows_new_values():
     (here moving rows on and off their limits), and after an elastic solve it has none."""
     rng = np.random.default_rng(5)
     n, m = 8, 14
-    root = rng.standard_normal((n, n))
-    hessian = root @ root.T + np.eye(n)
-    gradient = rng.standard_normal(n)
-    jacobian = rng.standard_normal((m, n))
-    c = -np.abs(rng.standard_normal(m)) * 0.05
-    a_eq, b_eq = rng.standard_normal((1, n)), np.array([0.1])
+    hessian, gradient, jacobian, c, a_eq = random_subproblem(rng, n, m, 0.05)
+    b_eq = np.array([0.1])
     x = np.zeros(n)
     rows = np.arange(m) % 4 != 1
     bounds = (np.full(n, -1.0), np.full(n, 1.0), a_eq, b_eq)

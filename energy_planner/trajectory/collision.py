@@ -283,8 +283,8 @@ class CollisionGeometry:
         out = np.empty((n, self.n_pairs))
         out[coarse] = self.distance_values(q[coarse])
         between = np.setdiff1d(np.arange(n), coarse)
-        after = coarse[np.searchsorted(coarse, between)]
-        before = coarse[np.searchsorted(coarse, between) - 1]
+        following = np.searchsorted(coarse, between)
+        before, after = coarse[following - 1], coarse[following]
         bound = np.maximum(out[before] - np.abs(q[between] - q[before]) @ self._lever.T,
                            out[after] - np.abs(q[between] - q[after]) @ self._lever.T)
         least = out[coarse].min(axis=0)

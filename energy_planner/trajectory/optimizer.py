@@ -1114,8 +1114,7 @@ _THREADPOOLS = ThreadpoolController()
 
 def _plan(problem: TrajectoryProblem, *, initial=None,
           feedback: Callable[[Progress], None] | None = None,
-          cancel: Callable[[], bool] | None = None,
-          tolerance: float = SQP_TOLERANCE) -> PlanResult:
+          cancel: Callable[[], bool] | None = None) -> PlanResult:
     """Solve an energy-optimal point-to-point problem.
 
     Args:
@@ -1133,7 +1132,6 @@ def _plan(problem: TrajectoryProblem, *, initial=None,
             samples) that keeps the margin.
         feedback: Called after every objective evaluation.
         cancel: Polled at every evaluation; returning True stops the solve.
-        tolerance: The SQP's KKT tolerance (SQP_TOLERANCE; looser for a start).
 
     Returns:
         A result whose status is SUCCESS only when the independent check on a dense grid
@@ -1149,7 +1147,7 @@ def _plan(problem: TrajectoryProblem, *, initial=None,
                        time.monotonic() - started, counter[0])
 
     try:
-        optimizer = TrajectoryOptimizer(problem, tolerance=tolerance)
+        optimizer = TrajectoryOptimizer(problem)
     except _Infeasible as error:
         return finish(Status.INFEASIBLE, str(error), None, 'not started')
     cold = initial is None

@@ -349,11 +349,11 @@ def _line_search(nlp, evaluate, subproblem, hessian, current: Iterate, d, rows, 
     # Second-order correction: the same QP with the rows' values at x + d less their
     # linear part, so that the corrected step follows the curvature of the rows.
     started = time.perf_counter()
-    correction = subproblem.correct(trial.c - current.jacobian @ d)
+    beyond_linear = trial.c - current.jacobian @ d
+    correction = subproblem.correct(beyond_linear)
     if correction is None:
-        correction = subproblem.solve(hessian, current.gradient / scale,
-                                      trial.c - current.jacobian @ d, current.jacobian,
-                                      current.x, rows)
+        correction = subproblem.solve(hessian, current.gradient / scale, beyond_linear,
+                                      current.jacobian, current.x, rows)
     timing['qp'] += time.perf_counter() - started
     if correction is not None:
         corrected = evaluate(_clip(nlp, current.x + correction.d))
