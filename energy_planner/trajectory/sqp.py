@@ -22,8 +22,10 @@ Globalization: a backtracking (Armijo) line search on the ℓ₁ exact penalty
 
     φ_ν(x) = f(x) + ν (Σ_i max(c_i(x), 0) + Σ_j |a_jᵀ x − b_j|),   ν > ‖λ‖_∞,
 
-with a second-order correction of the step when the full step is refused (it avoids the
-Maratos effect at an active curved row). A linearization without a feasible step (far
+with a second-order correction of the step when the full step is refused with a grown
+violation of the rows (it avoids the Maratos effect at an active curved row; where the
+violation did not grow, the objective refused the step and backtracking follows at
+once, as in IPOPT). A linearization without a feasible step (far
 from feasibility) is relaxed to its ℓ₁ elastic form (``qp.solve``). The penalty ν
 only grows: after a subproblem that holds its linearization, to PENALTY_FACTOR ‖λ‖_∞;
 after an elastic one, whose multipliers of the relaxed rows are its elastic weight
@@ -346,19 +348,21 @@ def _line_search(nlp, evaluate, subproblem, hessian, current: Iterate, d, rows, 
     trial = evaluate(_clip(nlp, current.x + d))
     if merit(trial) <= phi0 + ARMIJO * slope:
         return trial, 1.0
-    # Second-order correction: the same QP with the rows' values at x + d less their
-    # linear part, so that the corrected step follows the curvature of the rows.
-    started = time.perf_counter()
-    beyond_linear = trial.c - current.jacobian @ d
-    correction = subproblem.correct(beyond_linear)
-    if correction is None:
-        correction = subproblem.solve(hessian, current.gradient / scale, beyond_linear,
-                                      current.jacobian, current.x, rows)
-    timing['qp'] += time.perf_counter() - started
-    if correction is not None:
-        corrected = evaluate(_clip(nlp, current.x + correction.d))
-        if merit(corrected) <= phi0 + ARMIJO * slope:
-            return corrected, 1.0
+    if _infeasibility(nlp, trial.x, trial.c) > _infeasibility(nlp, current.x, current.c):
+        # Second-order correction (where the rows refused the step, IPOPT's rule: their
+        # violation grew): the same QP with the rows' values at x + d less their linear
+        # part, so that the corrected step follows the curvature of the rows.
+        started = time.perf_counter()
+        beyond_linear = trial.c - current.jacobian @ d
+        correction = subproblem.correct(beyond_linear)
+        if correction is None:
+            correction = subproblem.solve(hessian, current.gradient / scale, beyond_linear,
+                                          current.jacobian, current.x, rows)
+        timing['qp'] += time.perf_counter() - started
+        if correction is not None:
+            corrected = evaluate(_clip(nlp, current.x + correction.d))
+            if merit(corrected) <= phi0 + ARMIJO * slope:
+                return corrected, 1.0
     while alpha > MIN_STEP:
         alpha *= BACKTRACK
         trial = evaluate(_clip(nlp, current.x + alpha * d))
