@@ -21,26 +21,25 @@ class DynamicsDerivatives:
 
     Attributes:
         tau: Shape (N, dof).
-        dtau_dq, dtau_dqd, mass: Shape (N, dof, dof); ``[n, i, j] = ∂τ_i/∂x_j`` at point n,
-            with ∂τ/∂q̈ = M(q) symmetric.
+        stacked: Shape (N, dof, 3·dof): [∂τ/∂q | ∂τ/∂q̇ | ∂τ/∂q̈ = M(q)] side by side
+            (``[n, i, j] = ∂τ_i/∂q_j`` at point n in the first block), the derivatives
+            with respect to the stacked state (q, q̇, q̈) of a point, so that one batched
+            product with ∂(q, q̇, q̈)/∂x gives ∂τ/∂x (``curvature.state_jacobian``).
     """
 
     tau: np.ndarray
-    dtau_dq: np.ndarray
-    dtau_dqd: np.ndarray
-    mass: np.ndarray
+    stacked: np.ndarray
 
     def at(self, points) -> 'DynamicsDerivatives':
         """The same quantities at the points ``points`` (an index or a slice) alone."""
-        return DynamicsDerivatives(self.tau[points], self.dtau_dq[points],
-                                   self.dtau_dqd[points], self.mass[points])
+        return DynamicsDerivatives(self.tau[points], self.stacked[points])
 
     def pullback(self, d_tau: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Chain rule for a function of τ: given ∂f/∂τ (N, dof), return ∂f/∂q, ∂f/∂q̇ and
         ∂f/∂q̈ through τ, each (N, dof)."""
-        return (np.einsum('ni,nij->nj', d_tau, self.dtau_dq),
-                np.einsum('ni,nij->nj', d_tau, self.dtau_dqd),
-                np.einsum('ni,nij->nj', d_tau, self.mass))
+        dof = d_tau.shape[1]
+        by_state = np.einsum('ni,nij->nj', d_tau, self.stacked)
+        return by_state[:, :dof], by_state[:, dof:2 * dof], by_state[:, 2 * dof:]
 
 
 def inverse_dynamics(pool: pin.ModelPool, q: np.ndarray, qd: np.ndarray,
@@ -52,20 +51,19 @@ def inverse_dynamics(pool: pin.ModelPool, q: np.ndarray, qd: np.ndarray,
     return pin.rneaInParallel(1, pool, q.T, qd.T, qdd.T).reshape(q.shape[1], len(q)).T
 
 
-def inverse_dynamics_derivatives(model: pin.Model, data: pin.Data, pool: pin.ModelPool,
-                                 q: np.ndarray, qd: np.ndarray,
-                                 qdd: np.ndarray) -> DynamicsDerivatives:
-    """τ and ∂τ/∂(q, q̇, q̈) at N points, from q, q̇, q̈ of shape (N, dof): τ by
-    ``inverse_dynamics`` (``pool``), the derivatives point by point into preallocated
-    arrays from the matrices ``computeRNEADerivatives`` returns."""
+def inverse_dynamics_derivatives(model: pin.Model, data: pin.Data, q: np.ndarray,
+                                 qd: np.ndarray, qdd: np.ndarray,
+                                 tau: np.ndarray) -> DynamicsDerivatives:
+    """∂τ/∂(q, q̇, q̈) at N points, from q, q̇, q̈ of shape (N, dof) and τ there
+    (``inverse_dynamics``, which the caller has: a line search evaluated it), point by
+    point into one preallocated array (``DynamicsDerivatives.stacked``) from the
+    matrices ``computeRNEADerivatives`` returns."""
     n_points, dof = q.shape
-    dtau_dq = np.empty((n_points, dof, dof))
-    dtau_dqd = np.empty((n_points, dof, dof))
-    mass = np.empty((n_points, dof, dof))
-    for q_n, qd_n, qdd_n, dq_n, dqd_n, mass_n in zip(q, qd, qdd, dtau_dq, dtau_dqd, mass):
-        dq_n[...], dqd_n[...], mass_n[...] = pin.computeRNEADerivatives(model, data, q_n,
-                                                                        qd_n, qdd_n)
-    return DynamicsDerivatives(inverse_dynamics(pool, q, qd, qdd), dtau_dq, dtau_dqd, mass)
+    stacked = np.empty((n_points, dof, 3 * dof))
+    for q_n, qd_n, qdd_n, out in zip(q, qd, qdd, stacked):
+        out[:, :dof], out[:, dof:2 * dof], out[:, 2 * dof:] = pin.computeRNEADerivatives(
+            model, data, q_n, qd_n, qdd_n)
+    return DynamicsDerivatives(tau, stacked)
 
 
 def gravity_jacobian(model: pin.Model, data: pin.Data, q: np.ndarray) -> np.ndarray:

@@ -44,7 +44,7 @@ from threadpoolctl import ThreadpoolController
 from energy_planner.trajectory import curvature, energy, evaluate, resolution, sqp, starts
 from energy_planner.trajectory.collision import (Clearance, CollisionGeometry,
                                                  IncrementalDistances)
-from energy_planner.trajectory.curvature import state_jacobians, torque_jacobian
+from energy_planner.trajectory.curvature import state_jacobian, torque_jacobian
 from energy_planner.trajectory.dynamics import (gravity_jacobian, inverse_dynamics,
                                                 inverse_dynamics_derivatives)
 from energy_planner.trajectory.objective import Objective
@@ -371,6 +371,7 @@ class TrajectoryOptimizer:
         # ε of the energy-loss integrand: the problem's, but for a continuation stage.
         self.smoothing_w = problem.smoothing_w
         self._cache_x = self._values_x = None
+        self._values_states = None
         self._dynamics = None
         self._cache = None
         self._check_fixed_durations()
@@ -521,12 +522,13 @@ class TrajectoryOptimizer:
         if self._values_x is not None and np.array_equal(x, self._values_x):
             return self._values
         robot, layout = self.problem.robot, self.layout
-        cost, rows = 0.0, []
+        cost, rows, states = 0.0, [], []
         for s, points in enumerate(self.points):
             z, T = layout.sector_curve(x, s)
             a0, a1, a2 = points.basis
             q, qd, qdd = a0 @ z, a1 @ z / T, a2 @ z / T ** 2
             tau = inverse_dynamics(self._pin_pool, q, qd, qdd)
+            states.append((q, qd, qdd, tau))
             if self.problem.objective is Objective.TIME:
                 cost += T
             else:
@@ -540,6 +542,7 @@ class TrajectoryOptimizer:
         if len(self.b_in):
             rows.append(self.a_in @ x - self.b_in)
         self._values_x, self._values = x.copy(), (cost, np.concatenate(rows))
+        self._values_states = states
         return self._values
 
     def evaluate(self, x: np.ndarray) -> _Evaluation:
@@ -547,6 +550,10 @@ class TrajectoryOptimizer:
         working set, at x."""
         if self._cache_x is not None and np.array_equal(x, self._cache_x):
             return self._cache
+        # The states and torques of ``values`` at the same x (a line search's accepted
+        # point) are this evaluation's too.
+        known = self._values_states if self._values_x is not None and \
+            np.array_equal(x, self._values_x) else None
         dynamics = []
         problem, robot, layout = self.problem, self.robot, self.layout
         tau_max = robot.limits.torque
@@ -557,9 +564,12 @@ class TrajectoryOptimizer:
         for s, points in enumerate(self.points):
             z, T, jac_y = layout.sector_state(x, s)
             a0, a1, a2 = points.basis
-            q, qd, qdd = a0 @ z, a1 @ z / T, a2 @ z / T ** 2
-            dyn = inverse_dynamics_derivatives(robot.model, self._pin_data, self._pin_pool,
-                                               q, qd, qdd)
+            if known is None:
+                q, qd, qdd = a0 @ z, a1 @ z / T, a2 @ z / T ** 2
+                tau = inverse_dynamics(self._pin_pool, q, qd, qdd)
+            else:
+                q, qd, qdd, tau = known[s]
+            dyn = inverse_dynamics_derivatives(robot.model, self._pin_data, q, qd, qdd, tau)
             dynamics.append(dyn)
 
             if problem.objective is Objective.TIME:
@@ -582,9 +592,9 @@ class TrajectoryOptimizer:
                 sign = np.where(working < len(ratio), 1.0, -1.0)[:, None]
                 # At the points of the working rows, on the variables y_s depends on.
                 at, row_point = np.unique(idx[point], return_inverse=True)
-                reached = np.flatnonzero(np.any(jac_y != 0.0, axis=0))
+                reached = layout.sector_columns(s)
                 jac = np.zeros((len(working), layout.size))
-                jac[:, reached] = torque_jacobian(dyn.at(at), state_jacobians(
+                jac[:, reached] = torque_jacobian(dyn.at(at), state_jacobian(
                     tuple(a[at] for a in points.basis), z, T,
                     jac_y[:, reached]))[row_point, joint]
                 jacobians.append(sign * jac / tau_max[joint][:, None])
@@ -663,8 +673,8 @@ class TrajectoryOptimizer:
             z, T = layout.sector_curve(x, s)
             a0, a1, a2 = points.basis
             q, qd, qdd = a0 @ z, a1 @ z / T, a2 @ z / T ** 2
-            dyn = inverse_dynamics_derivatives(robot.model, self._pin_data, self._pin_pool,
-                                               q, qd, qdd)
+            dyn = inverse_dynamics_derivatives(robot.model, self._pin_data, q, qd, qdd,
+                                               inverse_dynamics(self._pin_pool, q, qd, qdd))
             d_tau_dg = gravity_jacobian(robot.model, self._pin_data, q)
             columns = np.r_[s * dof:(s + 2) * dof, n_p - 3:n_p]
             if self.problem.objective is not Objective.TIME:
@@ -674,7 +684,7 @@ class TrajectoryOptimizer:
             idx = points.torque
             point = np.repeat(np.arange(len(idx)), dof)
             joint = np.tile(np.arange(dof), len(idx))
-            by_y = torque_jacobian(dyn.at(idx), state_jacobians(
+            by_y = torque_jacobian(dyn.at(idx), state_jacobian(
                 tuple(a[idx] for a in points.basis), z, T, np.eye(m * dof + 1)))
             torque = np.hstack([
                 by_y[point, joint][:, ends],

@@ -493,6 +493,26 @@ class DecisionLayout:
         jac[b * dof:(m - b) * dof, interior] = np.eye(self.n_interior * dof)
         return z, T, jac
 
+    def sector_columns(self, s: int) -> np.ndarray:
+        """The columns of x that y_s depends on (those where ``sector_state``'s ∂y_s/∂x
+        may be nonzero), increasing: the interior control points of sector s, the free
+        conditions of its two waypoints, and its duration where free."""
+        return self._sector_columns[s]
+
+    @cached_property
+    def _sector_columns(self) -> list[np.ndarray]:
+        out = []
+        for s in range(self.problem.n_sectors):
+            blocks = [self.interior[s]] + [getattr(self, which)[w]
+                                           for w in (s, s + 1)
+                                           for which in ('position', 'velocity',
+                                                         'acceleration')]
+            columns = [np.arange(b.start, b.stop) for b in blocks if b is not None]
+            if self.duration[s] is not None:
+                columns.append(np.array([self.duration[s]]))
+            out.append(np.sort(np.concatenate(columns)))
+        return out
+
     def reduced(self, x: np.ndarray) -> tuple[np.ndarray, ...]:
         """z_s of every sector (``sector_curve``), each (m, dof): with ``durations(x)``, the
         trajectory of x, which ``warm_start`` takes."""
