@@ -46,7 +46,7 @@ class Nlp:
             r = x[1] - x[0] ** 2
             g[0] += -400.0 * r * x[0]
             g[1] += 200.0 * r
-        return g, 2.0 * x[None, :]
+        return g, (2.0 * x[None, :])[rows]
 
     def curvature(self, x):
         return np.diag(2.0 * self.weights)
@@ -145,7 +145,7 @@ def test_the_subproblem_multipliers_satisfy_stationarity_and_rows_left_out_have_
     x = np.zeros(n)
     sub = qp.Subproblem(n, np.full(n, -1.0), np.full(n, 1.0), a_eq, b_eq)
     rows = np.arange(m) % 3 != 0
-    step = sub.solve(hessian, gradient, c, jacobian, x, rows)
+    step = sub.solve(hessian, gradient, c, jacobian[rows], x, rows)
     residual = (hessian @ step.d + gradient + jacobian.T @ step.multipliers +
                 a_eq.T @ step.equality_multipliers + step.bound_multipliers)
     np.testing.assert_allclose(residual, 0.0, atol=1e-6)
@@ -153,7 +153,7 @@ def test_the_subproblem_multipliers_satisfy_stationarity_and_rows_left_out_have_
     assert np.all(c[rows] + jacobian[rows] @ step.d <= 1e-7)
     np.testing.assert_allclose(a_eq @ step.d, b_eq, atol=1e-9)
     # Warm-started from that active set, the same subproblem has the same solution.
-    again = sub.solve(hessian, gradient, c, jacobian, x, rows)
+    again = sub.solve(hessian, gradient, c, jacobian[rows], x, rows)
     np.testing.assert_allclose(again.d, step.d, atol=1e-9)
 
 
@@ -169,10 +169,11 @@ def test_a_correction_is_the_subproblem_solved_anew_with_the_rows_new_values():
     rows = np.arange(m) % 4 != 1
     bounds = (np.full(n, -1.0), np.full(n, 1.0), a_eq, b_eq)
     sub = qp.Subproblem(n, *bounds)
-    sub.solve(hessian, gradient, c, jacobian, x, rows)
+    sub.solve(hessian, gradient, c, jacobian[rows], x, rows)
     moved = c + rng.uniform(-0.3, 0.1, m)
     corrected = sub.correct(moved)
-    fresh = qp.Subproblem(n, *bounds).solve(hessian, gradient, moved, jacobian, x, rows)
+    fresh = qp.Subproblem(n, *bounds).solve(hessian, gradient, moved, jacobian[rows], x,
+                                            rows)
     assert not fresh.elastic
     np.testing.assert_allclose(corrected.d, fresh.d, atol=1e-9)
     np.testing.assert_allclose(corrected.multipliers, fresh.multipliers, atol=1e-9)

@@ -1043,11 +1043,10 @@ class _Nlp:
         return self.optimizer.values(x)
 
     def derivatives(self, x, rows):
-        rows = self.optimizer.set_rows(rows)
+        # The working set is the rows and the duration bounds; the Jacobian is of the rows.
+        working = self.optimizer.set_rows(rows)
         ev = self.optimizer.evaluate(x)
-        jacobian = np.zeros((len(rows), self.size))
-        jacobian[rows] = ev.inequality_jacobian
-        return ev.gradient, jacobian
+        return ev.gradient, ev.inequality_jacobian[rows[working]]
 
     def curvature(self, x):
         return self.optimizer.curvature(x)

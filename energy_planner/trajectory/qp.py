@@ -78,12 +78,12 @@ class Subproblem:
     def solve(self, hessian: np.ndarray, gradient: np.ndarray, c: np.ndarray,
               jacobian: np.ndarray, x: np.ndarray, rows: np.ndarray | None = None
               ) -> Step | None:
-        """The step at x with the inequality rows ``rows`` (a mask; default all); None
-        where DAQP finds no solution even to the elastic form. The multipliers of the
-        rows left out are zero."""
+        """The step at x with the inequality rows ``rows`` (a mask over c; default all),
+        ``jacobian`` their ∇c in order; None where DAQP finds no solution even to the
+        elastic form. The multipliers of the rows left out are zero."""
         n, m_all, p = self.size, len(c), len(self.b_eq)
         rows = np.ones(m_all, bool) if rows is None else rows
-        c_in, jac_in = c[rows], jacobian[rows]
+        c_in, jac_in = c[rows], jacobian
         m = len(c_in)
         h = _regularized(hessian)
         a = np.vstack([jac_in, self.a_eq]) if p else jac_in

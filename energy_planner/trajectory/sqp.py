@@ -84,8 +84,8 @@ class Nlp(Protocol):
         """(f, c) at x: the objective and every inequality row."""
 
     def derivatives(self, x: np.ndarray, rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(∇f, ∇c) at x, ∇c of every row; only the rows of the mask ``rows`` need be
-        right (the others may be zero): those the next subproblem takes."""
+        """(∇f, ∇c) at x, ∇c of the rows of the mask ``rows`` alone (those the next
+        subproblem takes), in their order: shape (rows.sum(), size)."""
 
     def curvature(self, x: np.ndarray) -> np.ndarray:
         """A positive semidefinite part of ∇²f at x that is known exactly."""
@@ -130,8 +130,8 @@ class Iterate:
     c: np.ndarray
     violation: float
     gradient: np.ndarray | None = None
-    jacobian: np.ndarray | None = None
-    rows: np.ndarray | None = None      # the rows of the subproblem at x
+    jacobian: np.ndarray | None = None  # ∇c of the rows of the subproblem, in order
+    rows: np.ndarray | None = None      # the rows of the subproblem at x (a mask)
 
 
 @dataclass
@@ -295,7 +295,8 @@ def _linear_reduction(nlp, current: Iterate, d, rows) -> float:
     linearization says d removes, the rows of the subproblem linearized (the others hold
     at x by their margin, and keep their violation in the linear model); all of it where
     d satisfies the linearization, part of it after an elastic subproblem."""
-    linear = np.where(rows, current.c + current.jacobian @ d, current.c)
+    linear = current.c.copy()
+    linear[rows] += current.jacobian @ d
     return _infeasibility(nlp, current.x, current.c) - \
         _infeasibility(nlp, current.x + d, linear)
 
@@ -317,7 +318,7 @@ def _elastic_penalty(current: Iterate, d, hessian, scale, reduction) -> float:
 
 def _lagrangian_gradient(point: Iterate, scale, lam, mu, nlp) -> np.ndarray:
     """∇f/scale + ∇cᵀλ + A_eqᵀμ at a point."""
-    g = point.gradient / scale + point.jacobian.T @ lam
+    g = point.gradient / scale + point.jacobian.T @ lam[point.rows]
     if len(mu):
         g = g + nlp.a_eq.T @ mu
     return g
@@ -353,7 +354,8 @@ def _line_search(nlp, evaluate, subproblem, hessian, current: Iterate, d, rows, 
         # violation grew): the same QP with the rows' values at x + d less their linear
         # part, so that the corrected step follows the curvature of the rows.
         started = time.perf_counter()
-        beyond_linear = trial.c - current.jacobian @ d
+        beyond_linear = trial.c.copy()
+        beyond_linear[rows] -= current.jacobian @ d
         correction = subproblem.correct(beyond_linear)
         if correction is None:
             correction = subproblem.solve(hessian, current.gradient / scale, beyond_linear,
