@@ -56,14 +56,16 @@ def inverse_dynamics_derivatives(model: pin.Model, data: pin.Data, q: np.ndarray
                                  tau: np.ndarray) -> DynamicsDerivatives:
     """∂τ/∂(q, q̇, q̈) at N points, from q, q̇, q̈ of shape (N, dof) and τ there
     (``inverse_dynamics``, which the caller has: a line search evaluated it), point by
-    point into one preallocated array (``DynamicsDerivatives.stacked``) from the
-    matrices ``computeRNEADerivatives`` returns."""
+    point from the matrices ``computeRNEADerivatives`` returns
+    (``DynamicsDerivatives.stacked``)."""
     n_points, dof = q.shape
-    stacked = np.empty((n_points, dof, 3 * dof))
-    for q_n, qd_n, qdd_n, out in zip(q, qd, qdd, stacked):
-        out[:, :dof], out[:, dof:2 * dof], out[:, 2 * dof:] = pin.computeRNEADerivatives(
-            model, data, q_n, qd_n, qdd_n)
-    return DynamicsDerivatives(tau, stacked)
+    # One copy of the three matrices per point (they are views into ``data``), then
+    # side by side.
+    by_point = np.empty((n_points, 3, dof, dof))
+    for q_n, qd_n, qdd_n, out in zip(q, qd, qdd, by_point):
+        out[...] = pin.computeRNEADerivatives(model, data, q_n, qd_n, qdd_n)
+    return DynamicsDerivatives(tau, by_point.transpose(0, 2, 1, 3).reshape(n_points, dof,
+                                                                          3 * dof))
 
 
 def gravity_jacobian(model: pin.Model, data: pin.Data, q: np.ndarray) -> np.ndarray:

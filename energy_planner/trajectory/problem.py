@@ -445,13 +445,6 @@ class DecisionLayout:
     def durations(self, x: np.ndarray) -> np.ndarray:
         return np.array([self.sector_duration(x, s) for s in range(self.problem.n_sectors)])
 
-    def condition(self, x: np.ndarray, w: int, which: str) -> np.ndarray:
-        """q, q̇ or q̈ (``which`` = 'position' | 'velocity' | 'acceleration') of waypoint w."""
-        block = getattr(self, which)[w]
-        if block is not None:
-            return x[block]
-        return getattr(self.problem.waypoints[w], which)
-
     def _end_rows(self, s: int):
         """The rows of z_s at each end of sector s: (waypoint, (row of q, row of T q̇,
         row of T² q̈)) for its first and its last waypoint."""
@@ -459,39 +452,58 @@ class DecisionLayout:
         return ((s, (0, 1, 2)), (s + 1, (m - 1, m - 2, m - 3)))
 
     def sector_curve(self, x: np.ndarray, s: int) -> tuple[np.ndarray, float]:
-        """z_s (m, dof) and T_s: the reduced control points and duration of sector s."""
-        m, b = self.n_reduced, BOUNDARY_ROWS
+        """z_s (m, dof) and T_s: the reduced control points and duration of sector s,
+
+            vec z_s = c ⊙ T_s^p,   c_e = x[source_e] (or the given condition), p_e ∈ {0, 1, 2}
+
+        (``_sector_maps``: rows of q, T q̇ and T² q̈ at each end, interior control points)."""
         T = self.sector_duration(x, s)
-        z = np.empty((m, self.dof))
-        for w, (r_q, r_v, r_a) in self._end_rows(s):
-            z[r_q] = self.condition(x, w, 'position')
-            z[r_v] = T * self.condition(x, w, 'velocity')
-            z[r_a] = T * T * self.condition(x, w, 'acceleration')
-        z[b:m - b] = x[self.interior[s]].reshape(self.n_interior, self.dof)
-        return z, T
+        source, given, power = self._sector_maps[s]
+        condition = np.where(source >= 0, x[np.maximum(source, 0)], given)
+        return (condition * np.array([1.0, T, T * T])[power]).reshape(self.n_reduced,
+                                                                       self.dof), T
 
     def sector_state(self, x: np.ndarray, s: int) -> tuple[np.ndarray, float, np.ndarray]:
         """z_s (m, dof), T_s (``sector_curve``), and ∂y_s/∂x of shape
-        (m·dof + 1, len(x)), where y_s = (vec z_s row-major, T_s)."""
-        dof, m, b = self.dof, self.n_reduced, BOUNDARY_ROWS
-        z, T = self.sector_curve(x, s)
-        jac = np.zeros((m * dof + 1, self.size))
+        (m·dof + 1, len(x)), where y_s = (vec z_s row-major, T_s):
+        ∂(c_e T^p_e)/∂x[source_e] = T^p_e and, where T_s is free, ∂/∂T_s = p_e T^(p_e − 1) c_e."""
+        T = self.sector_duration(x, s)
+        source, given, power = self._sector_maps[s]
+        condition = np.where(source >= 0, x[np.maximum(source, 0)], given)
+        scale = np.array([1.0, T, T * T])[power]
+        jac = np.zeros((len(source) + 1, self.size))
+        free = np.flatnonzero(source >= 0)
+        jac[free, source[free]] = scale[free]
         t_col = self.duration[s]
         if t_col is not None:
             jac[-1, t_col] = 1.0
-        eye = np.arange(dof)
-        for w, (r_q, r_v, r_a) in self._end_rows(s):
-            for row, block, scale in ((r_q, self.position[w], 1.0),
-                                      (r_v, self.velocity[w], T),
-                                      (r_a, self.acceleration[w], T * T)):
-                if block is not None:
-                    jac[row * dof + eye, block.start + eye] = scale
-            if t_col is not None:
-                jac[r_v * dof + eye, t_col] = self.condition(x, w, 'velocity')
-                jac[r_a * dof + eye, t_col] = 2.0 * T * self.condition(x, w, 'acceleration')
-        interior = self.interior[s]
-        jac[b * dof:(m - b) * dof, interior] = np.eye(self.n_interior * dof)
-        return z, T, jac
+            jac[:-1, t_col] = np.array([0.0, 1.0, 2.0 * T])[power] * condition
+        return (condition * scale).reshape(self.n_reduced, self.dof), T, jac
+
+    @cached_property
+    def _sector_maps(self) -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:
+        """Per sector, per entry e of vec z_s (row-major): the column of x it takes
+        (−1 for a given condition), the given value (0 where x gives it), and the power p
+        of T_s it is scaled by (q: 0, T q̇: 1, T² q̈: 2; interior control points: 0)."""
+        dof, m, b = self.dof, self.n_reduced, BOUNDARY_ROWS
+        out = []
+        for s in range(self.problem.n_sectors):
+            source = np.full((m, dof), -1)
+            given = np.zeros((m, dof))
+            power = np.zeros((m, dof), int)
+            for w, rows in self._end_rows(s):
+                for row, which, p in zip(rows, ('position', 'velocity', 'acceleration'),
+                                         (0, 1, 2)):
+                    block = getattr(self, which)[w]
+                    if block is not None:
+                        source[row] = np.arange(block.start, block.stop)
+                    else:
+                        given[row] = getattr(self.problem.waypoints[w], which)
+                    power[row] = p
+            interior = self.interior[s]
+            source[b:m - b] = np.arange(interior.start, interior.stop).reshape(-1, dof)
+            out.append((source.ravel(), given.ravel(), power.ravel()))
+        return out
 
     def sector_columns(self, s: int) -> np.ndarray:
         """The columns of x that y_s depends on (those where ``sector_state``'s ∂y_s/∂x
