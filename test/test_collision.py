@@ -291,8 +291,8 @@ def test_a_solve_returns_the_cheapest_point_it_evaluated_within_the_rows(ur10, m
     none does (here: with every row taken as violated by 10⁻⁵ more), the cheapest within
     NEAR_FEASIBLE_TOLERANCE of them, for the independent check to decide."""
     violations = TrajectoryOptimizer.violations
-    monkeypatch.setattr(TrajectoryOptimizer, 'violations', lambda self, x: (
-        violations(self, x)[0] + shortfall, violations(self, x)[1]))
+    monkeypatch.setattr(TrajectoryOptimizer, 'violations', lambda self, x, rows=None: (
+        violations(self, x, rows)[0] + shortfall, violations(self, x, rows)[1]))
     problem = clearance_problem(ur10, margin=0.1)
     optimizer = TrajectoryOptimizer(problem)
     seen = []

@@ -781,9 +781,11 @@ class TrajectoryOptimizer:
         equalities, in the rows' scaled units."""
         return max(self.violations(x))
 
-    def violations(self, x: np.ndarray) -> tuple[float, float]:
-        """(largest violation of an inequality row, of an equality), scaled units."""
-        inequality = max(float(self.values(x)[1].max(initial=0.0)), 0.0)
+    def violations(self, x: np.ndarray, rows: np.ndarray | None = None) -> tuple[float, float]:
+        """(largest violation of an inequality row, of an equality), scaled units;
+        ``rows``: every inequality row at x (``values(x)[1]``) where the caller has them."""
+        rows = self.values(x)[1] if rows is None else rows
+        inequality = max(float(rows.max(initial=0.0)), 0.0)
         equality = float(np.abs(self.a_eq @ x - self.b_eq).max()) if len(self.b_eq) else 0.0
         return inequality, equality
 
@@ -883,7 +885,7 @@ class TrajectoryOptimizer:
             if cancel is not None and cancel():
                 raise sqp.Stopped('canceled')
             counter[0] += 1
-            best.offer(self, point.x)
+            best.offer(self, point.x, (point.f, point.c))
             if feedback is not None:
                 feedback(Progress(counter[0], point.f, self.max_violation(point.x),
                                   time.monotonic() - started, point.x.copy()))
@@ -1073,11 +1075,13 @@ class _Incumbent:
     feasible: tuple | None = None
     near: tuple | None = None
 
-    def offer(self, optimizer: 'TrajectoryOptimizer', x: np.ndarray) -> None:
+    def offer(self, optimizer: 'TrajectoryOptimizer', x: np.ndarray,
+              values: tuple[float, np.ndarray] | None = None) -> None:
         """Keep x if it is cheaper than the incumbent of its tier (written so that a
-        point with a NaN, e.g. an iterate after an overflow, is in no tier)."""
-        inequality, equality = optimizer.violations(x)
-        cost = optimizer.values(x)[0]
+        point with a NaN, e.g. an iterate after an overflow, is in no tier); ``values``:
+        ``optimizer.values(x)`` where the caller has them."""
+        cost, rows = optimizer.values(x) if values is None else values
+        inequality, equality = optimizer.violations(x, rows)
         if not (equality <= FEASIBILITY_TOLERANCE and inequality <= NEAR_FEASIBLE_TOLERANCE
                 and np.isfinite(cost) and np.all(np.isfinite(x))):
             return
