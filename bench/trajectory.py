@@ -274,7 +274,9 @@ def _gradient_speed(spec: ProblemSpec, repeats: int, fd_repeats: int) -> dict:
     """Median time of one analytic gradient (``TrajectoryOptimizer.evaluate``, which also
     returns every constraint row) against one central-difference gradient (2·n cost
     evaluations), at slightly perturbed copies of the initial guess (evaluate caches the
-    last x)."""
+    last x). The two are timed in alternation (``repeats`` / ``fd_repeats`` analytic
+    gradients before each central-difference one), so that their ratio compares them in
+    the same state of a shared machine."""
     problem = spec.problem(SolverOptions())
     optimizer = TrajectoryOptimizer(problem)
     cost_only = _QuadratureCost(optimizer)
@@ -282,19 +284,10 @@ def _gradient_speed(spec: ProblemSpec, repeats: int, fd_repeats: int) -> dict:
     n = x0.size
     rng = np.random.default_rng(0)
     scale = np.maximum(1.0, np.abs(x0))
+    h = FD_STEP * scale
 
     def fresh():
         return x0 + 1e-9 * scale * rng.standard_normal(n)
-
-    optimizer.evaluate(fresh())              # warm-up (first-call allocations)
-    analytic = []
-    for _ in range(repeats):
-        x = fresh()
-        started = time.perf_counter()
-        optimizer.evaluate(x)
-        analytic.append(time.perf_counter() - started)
-
-    h = FD_STEP * scale
 
     def central(x):
         g = np.empty(n)
@@ -304,8 +297,14 @@ def _gradient_speed(spec: ProblemSpec, repeats: int, fd_repeats: int) -> dict:
             g[i] = (cost_only(x + step) - cost_only(x - step)) / (2.0 * h[i])
         return g
 
-    fd, g_fd, x_fd = [], None, None
+    optimizer.evaluate(fresh())              # warm-up (first-call allocations)
+    analytic, fd, g_fd, x_fd = [], [], None, None
     for _ in range(fd_repeats):
+        for _ in range(max(repeats // fd_repeats, 1)):
+            x = fresh()
+            started = time.perf_counter()
+            optimizer.evaluate(x)
+            analytic.append(time.perf_counter() - started)
         x = fresh()
         started = time.perf_counter()
         g_fd = central(x)
@@ -644,8 +643,9 @@ def markdown(data: dict) -> str:
             'One analytic gradient (`TrajectoryOptimizer.evaluate`, which also returns every '
             'constraint row) against one central-difference gradient of the optimizer\'s own '
             'quadrature cost (2·n cost-only evaluations, step '
-            f'{FD_STEP:g}·max(1, |xᵢ|)), at fresh perturbed copies of the initial guess; '
-            'medians.', '']
+            f'{FD_STEP:g}·max(1, |xᵢ|)), at fresh perturbed copies of the initial guess, '
+            'timed in alternation (a few analytic gradients before each central-difference '
+            'one); medians.', '']
     rows = [(g['id'], g['n_variables'],
              f'{common.ms(g["analytic_s"]["median"])} (n = {g["analytic_s"]["n"]})',
              f'{common.ms(g["central_difference_s"]["median"])} '
