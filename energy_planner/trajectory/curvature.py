@@ -69,10 +69,7 @@ def gauss_newton(problem, points, quadrature, layout, x, smoothing_w: float,
     √(T w σ' 2 r) ∇i, both linear in the state derivatives at t ∓ δ (∇i = ½ (∇i₋ + ∇i₊),
     ∇ι = (∇i₊ − ∇i₋) / 2δ − ι/T ∇T, ∇q̇ = ½ (∇q̇₋ + ∇q̇₊)), so that one batched product of
     per-node matrices with ∂(q, q̇, q̈)/∂x at both sides gives them."""
-    robot = problem.robot
-    dof = robot.dof
     weights = quadrature.weights
-    n = len(weights)
     hessian = np.zeros((layout.size, layout.size))
     for s, sector in enumerate(points):
         z, T, jac_y = layout.sector_state(x, s)
