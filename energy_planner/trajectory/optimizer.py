@@ -515,8 +515,9 @@ class TrajectoryOptimizer:
     # --- one evaluation: objective, gradient, inequalities, Jacobian ------------------
 
     def values(self, x: np.ndarray) -> tuple[float, np.ndarray]:
-        """(objective, every inequality row) at x, without derivatives: τ by RNEA alone.
-        Equal to ``evaluate(x)``'s (the same formulas); what a line search needs."""
+        """(objective, every inequality row) at x, without derivatives: τ by RNEA alone;
+        what a line search needs. Keeps the states q, q̇, q̈ and τ of every sector's
+        points for ``evaluate`` at the same x."""
         if self._cache_x is not None and np.array_equal(x, self._cache_x):
             return self._cache.cost, self._cache.inequality
         if self._values_x is not None and np.array_equal(x, self._values_x):
@@ -547,49 +548,35 @@ class TrajectoryOptimizer:
 
     def evaluate(self, x: np.ndarray) -> _Evaluation:
         """Objective, gradient, every inequality row, and the Jacobian of the rows in the
-        working set, at x."""
+        working set, at x: ``values`` (at a line search's accepted point, already known)
+        and the derivatives from its states."""
         if self._cache_x is not None and np.array_equal(x, self._cache_x):
             return self._cache
-        # The states and torques of ``values`` at the same x (a line search's accepted
-        # point) are this evaluation's too.
-        known = self._values_states if self._values_x is not None and \
-            np.array_equal(x, self._values_x) else None
+        cost, inequality = self.values(x)
         dynamics = []
         problem, robot, layout = self.problem, self.robot, self.layout
         tau_max = robot.limits.torque
         dof = robot.dof
-        cost = 0.0
         gradient = np.zeros(layout.size)
-        rows, jacobians = [], []
+        jacobians = []
         for s, points in enumerate(self.points):
             z, T, jac_y = layout.sector_state(x, s)
-            a0, a1, a2 = points.basis
-            if known is None:
-                q, qd, qdd = a0 @ z, a1 @ z / T, a2 @ z / T ** 2
-                tau = inverse_dynamics(self._pin_pool, q, qd, qdd)
-            else:
-                q, qd, qdd, tau = known[s]
+            q, qd, qdd, tau = self._values_states[s]
             dyn = inverse_dynamics_derivatives(robot.model, self._pin_data, q, qd, qdd, tau)
             dynamics.append(dyn)
-
             if problem.objective is Objective.TIME:
-                cost += T
                 gradient += jac_y[-1]
             else:
-                cost_s, d_y, _ = self._integral(points, z, T, q, qd, qdd, dyn)
-                cost += cost_s
-                gradient += d_y @ jac_y
+                gradient += self._integral(points, z, T, q, qd, qdd, dyn)[0] @ jac_y
 
             # Torque limits at the torque sample points: ±τ/τ_max − 1 ≤ 0, rows ordered
             # (sign, point, joint).
             idx = points.torque
-            ratio = (dyn.tau[idx] / tau_max).ravel()
-            rows += [ratio - 1.0, -ratio - 1.0]
             working = self._working_torque[s]
             if working.size:
                 point = working // dof % len(idx)
                 joint = working % dof
-                sign = np.where(working < len(ratio), 1.0, -1.0)[:, None]
+                sign = np.where(working < len(idx) * dof, 1.0, -1.0)[:, None]
                 # At the points of the working rows, on the variables y_s depends on.
                 at, row_point = np.unique(idx[point], return_inverse=True)
                 reached = layout.sector_columns(s)
@@ -599,26 +586,23 @@ class TrajectoryOptimizer:
                     jac_y[:, reached]))[row_point, joint]
                 jacobians.append(sign * jac / tau_max[joint][:, None])
 
-            rows.append(self._hull[s].values(z, T))
             jacobians.append(self._hull[s].jacobian(T, self._working_hull[s]) @ jac_y)
 
             if self.collision is not None:
-                clearance, jac_clearance = self._collision_rows(s, z,
-                                                                self._working_collision[s])
-                rows.append(clearance)
+                jac_clearance = self._collision_rows(s, z, self._working_collision[s])[1]
                 jacobians.append(jac_clearance @ jac_y)
 
         if len(self.b_in):
-            rows.append(self.a_in @ x - self.b_in)
             jacobians.append(self.a_in)
-        result = _Evaluation(cost, gradient, np.concatenate(rows),
+        result = _Evaluation(cost, gradient, inequality,
                              np.vstack(jacobians) if jacobians else np.zeros((0, layout.size)))
         self._cache_x, self._cache, self._dynamics = x.copy(), result, dynamics
         return result
 
     def _integral(self, points, z, T, q, qd, qdd, dyn):
-        """J_s = T Σ_k w_k Ẽ(s_k) of one sector, ∂J_s/∂y_s (y_s = (vec z_s, T_s)), and
-        ∂J_s/∂τ at every evaluation point, shape (N, dof)."""
+        """The derivatives of one sector's J_s = T Σ_k w_k Ẽ(s_k) (its value is
+        ``values``'): ∂J_s/∂y_s (y_s = (vec z_s, T_s)), and ∂J_s/∂τ at every evaluation
+        point, shape (N, dof)."""
         weights = self.quadrature.weights
         a0, a1, a2 = points.basis
         integrand = points.integrand
@@ -640,7 +624,7 @@ class TrajectoryOptimizer:
         d_T = weights @ e.value - (np.sum(g_v * qd) + 2.0 * np.sum(g_a * qdd)) / T
         if e.d_duration is not None:
             d_T += T * weights @ e.d_duration
-        return T * weights @ e.value, np.concatenate([d_z.ravel(), [d_T]]), d_tau
+        return np.concatenate([d_z.ravel(), [d_T]]), d_tau
 
     def _integrand(self, points, T, tau, qd, qdd) -> energy.IntegrandValue:
         """Ẽ at the quadrature nodes of one sector (and its partial derivatives), from τ,
@@ -678,7 +662,7 @@ class TrajectoryOptimizer:
             d_tau_dg = gravity_jacobian(robot.model, self._pin_data, q)
             columns = np.r_[s * dof:(s + 2) * dof, n_p - 3:n_p]
             if self.problem.objective is not Objective.TIME:
-                _, d_y, d_tau = self._integral(points, z, T, q, qd, qdd, dyn)
+                d_y, d_tau = self._integral(points, z, T, q, qd, qdd, dyn)
                 cost_gradient[columns] += np.concatenate(
                     [d_y[ends], np.einsum('ni,nik->k', d_tau, d_tau_dg)])
             idx = points.torque

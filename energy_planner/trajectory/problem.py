@@ -457,20 +457,15 @@ class DecisionLayout:
             vec z_s = c ⊙ T_s^p,   c_e = x[source_e] (or the given condition), p_e ∈ {0, 1, 2}
 
         (``_sector_maps``: rows of q, T q̇ and T² q̈ at each end, interior control points)."""
-        T = self.sector_duration(x, s)
-        source, given, power = self._sector_maps[s]
-        condition = np.where(source >= 0, x[np.maximum(source, 0)], given)
-        return (condition * np.array([1.0, T, T * T])[power]).reshape(self.n_reduced,
-                                                                       self.dof), T
+        condition, scale, T = self._sector_entries(x, s)
+        return (condition * scale).reshape(self.n_reduced, self.dof), T
 
     def sector_state(self, x: np.ndarray, s: int) -> tuple[np.ndarray, float, np.ndarray]:
         """z_s (m, dof), T_s (``sector_curve``), and ∂y_s/∂x of shape
         (m·dof + 1, len(x)), where y_s = (vec z_s row-major, T_s):
         ∂(c_e T^p_e)/∂x[source_e] = T^p_e and, where T_s is free, ∂/∂T_s = p_e T^(p_e − 1) c_e."""
-        T = self.sector_duration(x, s)
-        source, given, power = self._sector_maps[s]
-        condition = np.where(source >= 0, x[np.maximum(source, 0)], given)
-        scale = np.array([1.0, T, T * T])[power]
+        condition, scale, T = self._sector_entries(x, s)
+        source, _, power = self._sector_maps[s]
         jac = np.zeros((len(source) + 1, self.size))
         free = np.flatnonzero(source >= 0)
         jac[free, source[free]] = scale[free]
@@ -479,6 +474,13 @@ class DecisionLayout:
             jac[-1, t_col] = 1.0
             jac[:-1, t_col] = np.array([0.0, 1.0, 2.0 * T])[power] * condition
         return (condition * scale).reshape(self.n_reduced, self.dof), T, jac
+
+    def _sector_entries(self, x: np.ndarray, s: int) -> tuple[np.ndarray, np.ndarray, float]:
+        """(c, T_s^p, T_s) of the entries of vec z_s (``sector_curve``)."""
+        T = self.sector_duration(x, s)
+        source, given, power = self._sector_maps[s]
+        condition = np.where(source >= 0, x[np.maximum(source, 0)], given)
+        return condition, np.array([1.0, T, T * T])[power], T
 
     @cached_property
     def _sector_maps(self) -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:
@@ -513,17 +515,9 @@ class DecisionLayout:
 
     @cached_property
     def _sector_columns(self) -> list[np.ndarray]:
-        out = []
-        for s in range(self.problem.n_sectors):
-            blocks = [self.interior[s]] + [getattr(self, which)[w]
-                                           for w in (s, s + 1)
-                                           for which in ('position', 'velocity',
-                                                         'acceleration')]
-            columns = [np.arange(b.start, b.stop) for b in blocks if b is not None]
-            if self.duration[s] is not None:
-                columns.append(np.array([self.duration[s]]))
-            out.append(np.sort(np.concatenate(columns)))
-        return out
+        return [np.unique(np.r_[source[source >= 0], [] if t_col is None else [t_col]]
+                          ).astype(int)
+                for (source, _, _), t_col in zip(self._sector_maps, self.duration)]
 
     def reduced(self, x: np.ndarray) -> tuple[np.ndarray, ...]:
         """z_s of every sector (``sector_curve``), each (m, dof): with ``durations(x)``, the
