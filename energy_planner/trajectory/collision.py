@@ -172,10 +172,11 @@ class CollisionGeometry:
         out[rows_in_order] = values
         return out
 
-    def motion_bound(self, dq: np.ndarray, pair: np.ndarray) -> np.ndarray:
-        """Σ_k ρ_pk |Δq_k| (module docstring) of entries r of pairs ``pair`` (R,) for
-        joint displacements ``dq`` (R, nv): how far each pair's distance can move."""
-        return np.einsum('rk,rk->r', np.abs(dq), self._lever[pair])
+    def levers(self, pair: np.ndarray) -> np.ndarray:
+        """ρ_p of the module docstring for entries of pairs ``pair`` (R,), shape (R, nv):
+        Σ_k ρ_pk |Δq_k| bounds how far pair p's distance moves for joint displacements
+        Δq."""
+        return self._lever[pair]
 
     def jacobian(self, q: np.ndarray, sample: np.ndarray, pair: np.ndarray) -> np.ndarray:
         """∂d/∂q of rows (sample[r], pair[r]) at configurations ``q`` (N, dof), shape
@@ -314,6 +315,7 @@ class IncrementalDistances:
         self.geometry = geometry
         self.sample, self.pair = np.asarray(sample), np.asarray(pair)
         self.threshold = threshold
+        self._levers = geometry.levers(self.pair)
         # No exact distance yet: a lower bound of −∞ computes every entry at first.
         self._q = np.zeros((len(self.sample), geometry.model.nv))
         self._d = np.full(len(self.sample), -np.inf)
@@ -324,7 +326,7 @@ class IncrementalDistances:
         if self._last is not None and np.array_equal(self._last[0], q):
             return self._last[1]
         at = q[self.sample]
-        lower = self._d - self.geometry.motion_bound(at - self._q, self.pair)
+        lower = self._d - np.einsum('rk,rk->r', np.abs(at - self._q), self._levers)
         stale = np.flatnonzero(~(lower >= self.threshold))     # NaN (a NaN in q) is stale
         exact = self.geometry.pair_distances(q, self.sample[stale], self.pair[stale])
         self._q[stale], self._d[stale] = at[stale], exact
