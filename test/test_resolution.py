@@ -7,7 +7,7 @@ from energy_planner.problem_file import load_problem_file
 from energy_planner.resources import config_file
 from energy_planner.trajectory import resolution
 from energy_planner.trajectory.objective import Objective
-from energy_planner.trajectory.optimizer import plan
+from energy_planner.trajectory.optimizer import TrajectoryOptimizer, plan
 from energy_planner.trajectory.problem import Duration, SolverOptions, TrajectoryProblem, Waypoint
 
 A = np.array([0.0, -1.8, 1.6, -1.4, -1.57, 0.0])
@@ -70,3 +70,23 @@ def test_a_rung_that_still_improves_by_half_a_percent_goes_on_to_the_next():
                                              time_budget_s=60.0)))
     assert result.success and result.trajectory.spline.n_interior == 16
     assert result.limits.within(1e-3)
+
+
+def test_a_rung_starts_within_its_hull_rows_moved_by_little(ur10):
+    """The least-squares fit of a plan that rides its acceleration limits onto the next
+    rung's knots breaks that rung's hull rows; ``within_hull`` moves it onto them by a
+    small step, and leaves a start that holds them as it is."""
+    coarse = plan(effort_problem(ur10))
+    rung = resolution.at_rung(effort_problem(ur10), 12, 60.0)
+    x = rung.layout.warm_start(coarse.trajectory.reduced, coarse.trajectory.durations)
+    optimizer = TrajectoryOptimizer(rung)
+
+    def worst_hull_row(x):
+        return max(float(optimizer._hull[s].values(*rung.layout.sector_curve(x, s)).max())
+                   for s in range(rung.n_sectors))
+
+    assert worst_hull_row(x) > 0.05, 'the fit should overshoot the acceleration hull'
+    moved = optimizer.within_hull(x)
+    assert worst_hull_row(moved) <= 1e-7
+    assert 0.0 < np.abs(moved - x).max() < 0.1
+    assert optimizer.within_hull(moved) is moved

@@ -238,3 +238,20 @@ def test_an_elastic_step_does_not_leave_a_penalty_that_refuses_every_later_step(
                                              time_budget_s=60.0)))
     assert result.success and result.trajectory.spline.n_interior == 12
     assert result.termination.startswith('converged'), result.termination
+
+
+def test_the_least_change_onto_a_polyhedron_is_the_projection_and_none_where_empty():
+    """Onto one halfspace aᵀd ≤ b from d = 0 the shortest step is a (b / ‖a‖²) where
+    b < 0; a box and an equality are kept; contradictory rows have no step."""
+    a = np.array([[1.0, 2.0, -2.0]])
+    d = qp.least_change(a, np.array([-1.8]), np.full(3, -10.0), np.full(3, 10.0),
+                        np.zeros((0, 3)), np.zeros(0))
+    np.testing.assert_allclose(d, a[0] * (-1.8 / 9.0), atol=1e-12)
+    boxed = qp.least_change(a, np.array([-1.8]), np.full(3, -0.6), np.full(3, 10.0),
+                            np.array([[0.0, 0.0, 1.0]]), np.array([0.05]))
+    # d₃ = 0.05 leaves d₁ + 2 d₂ ≤ −1.7, whose projection (−0.34, −0.68) breaks d₂ ≥ −0.6:
+    # d₂ at its bound, d₁ the rest of the row.
+    np.testing.assert_allclose(boxed, [-0.5, -0.6, 0.05], atol=1e-9)
+    assert qp.least_change(np.array([[1.0, 0.0], [-1.0, 0.0]]), np.array([-1.0, -1.0]),
+                           np.full(2, -5.0), np.full(2, 5.0), np.zeros((0, 2)),
+                           np.zeros(0)) is None

@@ -41,7 +41,7 @@ import numpy as np
 import pinocchio as pin
 from threadpoolctl import ThreadpoolController
 
-from energy_planner.trajectory import curvature, energy, evaluate, resolution, sqp, starts
+from energy_planner.trajectory import curvature, energy, evaluate, qp, resolution, sqp, starts
 from energy_planner.trajectory.collision import (Clearance, CollisionGeometry,
                                                  IncrementalDistances)
 from energy_planner.trajectory.curvature import state_jacobian, torque_jacobian
@@ -510,6 +510,38 @@ class TrajectoryOptimizer:
                     f'sector {s} (waypoints {s}→{s + 1}): the given boundary conditions and '
                     f'duration {T0:.4g} s violate the velocity or acceleration limits')
             out.append(hull.subset(variable))
+        return out
+
+    def within_hull(self, x: np.ndarray) -> np.ndarray:
+        """x moved by the shortest step (``qp.least_change``) after which every hull row
+        holds at x's durations, within the bounds and the time equalities; x itself where
+        the rows already hold (to CONSTRAINT_TOLERANCE) or no such step exists.
+
+        At given durations the hull rows g = K vec z + offset − T^p are linear in the
+        other variables, so the step is one QP. A start from another spline breaks them:
+        the least-squares fit of ``DecisionLayout.warm_start`` onto the next rung's knots
+        (not nested in the last rung's) overshoots where the plan rides its acceleration
+        limits, by 10–30 % of a limit on P5 and P6; the SQP took dozens of short steps
+        to regain the rows."""
+        layout = self.layout
+        values, jacobians = [], []
+        for s in range(self.problem.n_sectors):
+            z, T, jac_y = layout.sector_state(x, s)
+            values.append(self._hull[s].values(z, T))
+            jacobians.append(self._hull[s].k @ jac_y[:-1])
+        g = np.concatenate(values)
+        if not g.size or g.max() <= CONSTRAINT_TOLERANCE:
+            return x
+        held = np.setdiff1d(np.arange(layout.size),
+                            [i for i in layout.duration if i is not None])
+        lower, upper = layout.bounds()
+        step = qp.least_change(np.vstack(jacobians)[:, held], -g, lower[held] - x[held],
+                               upper[held] - x[held], self.a_eq[:, held],
+                               self.b_eq - self.a_eq @ x)
+        if step is None:
+            return x
+        out = x.copy()
+        out[held] += step
         return out
 
     # --- one evaluation: objective, gradient, inequalities, Jacobian ------------------
@@ -1122,7 +1154,9 @@ def _plan(problem: TrajectoryProblem, *, initial=None,
             held of ``DecisionLayout.initial_guess`` and, up to ``options.starts``, of that
             guess stretched in one free sector after another, where any is free
             (``_held_durations_starts``), else that guess. Further starts up to
-            ``options.starts`` perturb the first (``starts.perturbed``). Where the solve
+            ``options.starts`` perturb the first (``starts.perturbed``). A given start
+            that breaks the hull rows is moved onto them first
+            (``TrajectoryOptimizer.within_hull``). Where the solve
             from a given start finds nothing acceptable, the start itself is, if it
             passes the independent check: the optimizer's own rows may find a
             neighbouring problem's solution just outside (on this problem's collision
@@ -1168,11 +1202,12 @@ def _plan(problem: TrajectoryProblem, *, initial=None,
             break
         x_start = initials[start] if start < len(initials) else \
             starts.perturbed(problem.layout, initials[0], start)
-        last = _solve_with_refinement(optimizer, x_start, deadline, feedback, cancel, counter,
-                                      cold=cold or start >= len(initials))
+        given = not cold and start < len(initials)
+        last = _solve_with_refinement(optimizer, optimizer.within_hull(x_start) if given
+                                      else x_start, deadline, feedback, cancel, counter,
+                                      cold=not given)
         x, checked, termination = last
-        if (checked is None or not _acceptable(problem, checked)) and \
-                not cold and start < len(initials):
+        if (checked is None or not _acceptable(problem, checked)) and given:
             start_point = _checked_start(optimizer, x_start)
             if start_point is not None and _acceptable(problem, start_point[1]):
                 last = (*start_point, termination)
