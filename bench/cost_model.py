@@ -252,9 +252,10 @@ def _sweep(problem: TrajectoryProblem, model: CostModel, solver: _RecordingSolve
     return points
 
 
-def _starts(fixed: TrajectoryProblem, previous) -> list[np.ndarray]:
-    """[warm start from ``previous`` (reduced, durations) if any, default initial guess]."""
-    initial = [fixed.layout.initial_guess()]
+def _starts(fixed: TrajectoryProblem, previous) -> list:
+    """[warm start from ``previous`` (reduced, durations) if any, None: the default guess
+    (cold)]."""
+    initial = [None]
     if previous is not None:
         reduced, durations = previous
         initial.insert(0, fixed.layout.warm_start(reduced, np.asarray(durations)))

@@ -181,3 +181,17 @@ def test_a_control_point_may_lie_beyond_a_limit_that_the_curve_keeps():
     control_points = np.vstack(result.trajectory.reduced)
     assert np.any(control_points > limits.position_max + 1e-3)
     assert result.limits.position <= 1.0 + 1e-9
+
+
+def test_a_none_among_the_starts_is_the_default_guess_solved_cold(ur10):
+    """At a given duration the default start is the initial guess with the energy-loss
+    continuation stage (ε = 1 W first): ``initial=[None]`` is that solve to the bit, and
+    the same vector given as a warm start is solved without the stage."""
+    p = problem(ur10, Objective.ENERGY_LOSS, Duration.given(2.0))
+    default = plan(p)
+    cold = plan(p, initial=[None])
+    warm = plan(p, initial=[p.layout.initial_guess()])
+    assert default.success and cold.success and warm.success
+    assert cold.cost == default.cost and cold.iterations == default.iterations
+    np.testing.assert_array_equal(cold.decision, default.decision)
+    assert warm.iterations != cold.iterations

@@ -88,7 +88,7 @@ def run(args) -> int:
             fixed = spec.problem(options, Duration.given(float(t)))
             initial = None if previous is None else [
                 fixed.layout.warm_start(previous.trajectory.reduced, previous.trajectory.durations),
-                fixed.layout.initial_guess()]
+                None]
             result = plan(fixed, initial=initial)
             if result.success:
                 previous = result

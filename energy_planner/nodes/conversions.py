@@ -84,7 +84,8 @@ class PlanRequest:
     """A planning request in core terms, with the node-level output settings.
 
     Attributes:
-        initial: Decision vectors to start from (a warm start), or None.
+        initial: Decision vectors to start from (a warm start; None in the list: the
+            default guess, solved cold), or None.
     """
 
     problem: TrajectoryProblem
@@ -158,7 +159,7 @@ def check_output_samples(duration_s: float, sample_period_s: float,
 
 
 def _warm_start_from_msg(options, problem: TrajectoryProblem):
-    """[warm start, default initial guess], or None without a warm start."""
+    """[warm start, None: the default guess solved cold], or None without a warm start."""
     coordinates = np.asarray(options.warm_start_spline_coordinates, dtype=float)
     if coordinates.size == 0:
         return None
@@ -173,7 +174,7 @@ def _warm_start_from_msg(options, problem: TrajectoryProblem):
     if coordinates.size != sectors * rows * dof or not np.all(np.isfinite(coordinates)):
         raise InvalidRequestError(field, f'needs {sectors} x {rows} x {dof} finite values')
     reduced = list(coordinates.reshape(sectors, rows, dof))
-    return [problem.layout.warm_start(reduced, durations), problem.layout.initial_guess()]
+    return [problem.layout.warm_start(reduced, durations), None]
 
 
 def payload_from_msg(msg: PayloadMsg) -> Payload | None:

@@ -290,9 +290,9 @@ class LocalSolver:
 
     @staticmethod
     def _initial(problem, warm):
-        """[warm start, default guess], or None (the default guess) without a warm start."""
+        """[warm start, the default guess (cold)], or None (the default start) without a
+        warm start."""
         if warm is None or warm.warm_start is None:
             return None
         reduced, durations = warm.warm_start
-        return [problem.layout.warm_start(reduced, np.asarray(durations)),
-                problem.layout.initial_guess()]
+        return [problem.layout.warm_start(reduced, np.asarray(durations)), None]

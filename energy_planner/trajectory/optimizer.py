@@ -1150,7 +1150,9 @@ def _plan(problem: TrajectoryProblem, *, initial=None,
         problem: The validated problem.
         initial: A decision vector to start from (e.g. ``DecisionLayout.warm_start`` of a
             neighbouring problem's solution), or a list of them, each tried while the
-            budget lasts; by default the plans of the same problem with the durations
+            budget lasts, where None stands for ``DecisionLayout.initial_guess`` solved
+            as a cold start (for energy loss with the continuation stage of
+            ``TrajectoryOptimizer._solve_sqp``); by default the plans of the same problem with the durations
             held of ``DecisionLayout.initial_guess`` and, up to ``options.starts``, of that
             guess stretched in one free sector after another, where any is free
             (``_held_durations_starts``), else that guess. Further starts up to
@@ -1182,6 +1184,7 @@ def _plan(problem: TrajectoryProblem, *, initial=None,
     except _Infeasible as error:
         return finish(Status.INFEASIBLE, str(error), None, 'not started')
     cold = initial is None
+    guesses = set()
     if initial is None:
         initials = _held_durations_starts(problem, deadline, feedback, cancel, counter)
         cold = not initials
@@ -1190,7 +1193,9 @@ def _plan(problem: TrajectoryProblem, *, initial=None,
     elif isinstance(initial, np.ndarray) and initial.ndim == 1:
         initials = [initial]
     else:
-        initials = [np.asarray(x, dtype=float) for x in initial]
+        guesses = {i for i, x in enumerate(initial) if x is None}
+        initials = [problem.layout.initial_guess() if x is None else
+                    np.asarray(x, dtype=float) for x in initial]
     for x in initials:
         if x.shape != (problem.layout.size,):
             raise ValueError(f'an initial point has {x.size} values, the problem has '
@@ -1202,7 +1207,7 @@ def _plan(problem: TrajectoryProblem, *, initial=None,
             break
         x_start = initials[start] if start < len(initials) else \
             starts.perturbed(problem.layout, initials[0], start)
-        given = not cold and start < len(initials)
+        given = not cold and start < len(initials) and start not in guesses
         last = _solve_with_refinement(optimizer, optimizer.within_hull(x_start) if given
                                       else x_start, deadline, feedback, cancel, counter,
                                       cold=not given)
