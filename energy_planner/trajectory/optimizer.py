@@ -549,7 +549,8 @@ class TrajectoryOptimizer:
     def values(self, x: np.ndarray) -> tuple[float, np.ndarray]:
         """(objective, every inequality row) at x, without derivatives: τ by RNEA alone;
         what a line search needs. Keeps the states q, q̇, q̈ and τ of every sector's
-        points for ``evaluate`` at the same x."""
+        points, and the integrand with its partial derivatives, for ``evaluate`` at the
+        same x."""
         if self._cache_x is not None and np.array_equal(x, self._cache_x):
             return self._cache.cost, self._cache.inequality
         if self._values_x is not None and np.array_equal(x, self._values_x):
@@ -561,12 +562,13 @@ class TrajectoryOptimizer:
             a0, a1, a2 = points.basis
             q, qd, qdd = a0 @ z, a1 @ z / T, a2 @ z / T ** 2
             tau = inverse_dynamics(self._pin_pool, q, qd, qdd)
-            states.append((q, qd, qdd, tau))
             if self.problem.objective is Objective.TIME:
+                integrand = None
                 cost += T
             else:
-                cost += T * self.quadrature.weights @ self._integrand(points, T, tau, qd,
-                                                                      qdd).value
+                integrand = self._integrand(points, T, tau, qd, qdd)
+                cost += T * self.quadrature.weights @ integrand.value
+            states.append((q, qd, qdd, tau, integrand))
             ratio = (tau[points.torque] / robot.limits.torque).ravel()
             rows += [ratio - 1.0, -ratio - 1.0]
             rows.append(self._hull[s].values(z, T))
@@ -593,13 +595,13 @@ class TrajectoryOptimizer:
         jacobians = []
         for s, points in enumerate(self.points):
             z, T, jac_y = layout.sector_state(x, s)
-            q, qd, qdd, tau = self._values_states[s]
+            q, qd, qdd, tau, integrand = self._values_states[s]
             dyn = inverse_dynamics_derivatives(robot.model, self._pin_data, q, qd, qdd, tau)
             dynamics.append(dyn)
             if problem.objective is Objective.TIME:
                 gradient += jac_y[-1]
             else:
-                gradient += self._integral(points, z, T, q, qd, qdd, dyn)[0] @ jac_y
+                gradient += self._integral(points, T, q, qd, qdd, dyn, integrand)[0] @ jac_y
 
             # Torque limits at the torque sample points: ±τ/τ_max − 1 ≤ 0, rows ordered
             # (sign, point, joint).
@@ -618,9 +620,10 @@ class TrajectoryOptimizer:
                     jac_y[:, reached]))[row_point, joint]
                 jacobians.append(sign * jac / tau_max[joint][:, None])
 
-            jacobians.append(self._hull[s].jacobian(T, self._working_hull[s]) @ jac_y)
+            if self._working_hull[s].size:
+                jacobians.append(self._hull[s].jacobian(T, self._working_hull[s]) @ jac_y)
 
-            if self.collision is not None:
+            if self._working_collision[s].size:
                 jac_clearance = self._collision_rows(s, z, self._working_collision[s])[1]
                 jacobians.append(jac_clearance @ jac_y)
 
@@ -631,27 +634,22 @@ class TrajectoryOptimizer:
         self._cache_x, self._cache, self._dynamics = x.copy(), result, dynamics
         return result
 
-    def _integral(self, points, z, T, q, qd, qdd, dyn):
+    def _integral(self, points, T, q, qd, qdd, dyn, e: energy.IntegrandValue):
         """The derivatives of one sector's J_s = T Σ_k w_k Ẽ(s_k) (its value is
-        ``values``'): ∂J_s/∂y_s (y_s = (vec z_s, T_s)), and ∂J_s/∂τ at every evaluation
-        point, shape (N, dof)."""
+        ``values``', as is the integrand ``e`` with its partial derivatives): ∂J_s/∂y_s
+        (y_s = (vec z_s, T_s)), and ∂J_s/∂τ at every evaluation point, shape (N, dof)."""
         weights = self.quadrature.weights
         a0, a1, a2 = points.basis
         integrand = points.integrand
-        e = self._integrand(points, T, dyn.tau, qd, qdd)
         # Sensitivities of J_s to τ, q̇, q̈ at every evaluation point; a node's weight
         # applies to each of the integrand's points it has.
         w = np.tile(T * weights, len(e.d_tau) // len(weights))[:, None]
         d_tau = np.zeros_like(q)
-        d_qd = np.zeros_like(q)
-        d_qdd = np.zeros_like(q)
         d_tau[integrand] = w * e.d_tau
-        if e.d_qd is not None:
-            d_qd[integrand] = w * e.d_qd
-            d_qdd[integrand] = w * e.d_qdd
         g_q, g_v, g_a = dyn.pullback(d_tau)
-        g_v += d_qd
-        g_a += d_qdd
+        if e.d_qd is not None:
+            g_v[integrand] += w * e.d_qd
+            g_a[integrand] += w * e.d_qdd
         d_z = a0.T @ g_q + a1.T @ g_v / T + a2.T @ g_a / T ** 2
         d_T = weights @ e.value - (np.sum(g_v * qd) + 2.0 * np.sum(g_a * qdd)) / T
         if e.d_duration is not None:
@@ -694,7 +692,8 @@ class TrajectoryOptimizer:
             d_tau_dg = gravity_jacobian(robot.model, self._pin_data, q)
             columns = np.r_[s * dof:(s + 2) * dof, n_p - 3:n_p]
             if self.problem.objective is not Objective.TIME:
-                d_y, d_tau = self._integral(points, z, T, q, qd, qdd, dyn)
+                d_y, d_tau = self._integral(points, T, q, qd, qdd, dyn,
+                                            self._integrand(points, T, dyn.tau, qd, qdd))
                 cost_gradient[columns] += np.concatenate(
                     [d_y[ends], np.einsum('ni,nik->k', d_tau, d_tau_dg)])
             idx = points.torque
