@@ -14,12 +14,12 @@ At each Tᵢ the cost C*(Tᵢ) comes from the energy-optimal solve at that given
 its slope dC*/dT from the envelope theorem (``trajectory.sensitivity``); at an interior
 free-time optimum the slope is zero. Solves continue from each other (T₁ from the
 time-optimal motion, T₂ from T₁, T₃ from T₂, T₄ from T₃; each also tries the default
-initial guess, solved as a cold start, and keeps the better), so that the samples lie on one smooth branch of C*(T)
-rather than on whichever local minimum a cold start finds (the jagged curve of thesis
-Fig. 4.4). If T₃ or T₄ turns out cheaper than T₂, the free-time solve had stopped in a
-local minimum: it is continued from the cheaper sample and T₃, T₄ are placed anew. On
-the shared DC bus, a T₁ dearer than the per-joint energy-loss optimum at T₁ (an upper
-bound of its cost) is solved again from that optimum.
+initial guess, solved as a cold start, and keeps the better), so that the samples lie on
+one smooth branch of C*(T) rather than on whichever local minimum a cold start finds (the
+jagged curve of thesis Fig. 4.4). If T₃ or T₄ turns out cheaper than T₂, the free-time
+solve had stopped in a local minimum: it is continued from the cheaper sample and T₃, T₄
+are placed anew. On the shared DC bus, a T₁ dearer than the per-joint energy-loss optimum
+at T₁ (an upper bound of its cost) is solved again from that optimum.
 
 Then one more solve at the midpoint of every gap between neighbouring samples wider than
 INTERMEDIATE_GAP (the widest ``intermediate_samples``, default all three), continued from

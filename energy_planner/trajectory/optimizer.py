@@ -528,7 +528,7 @@ class TrajectoryOptimizer:
         for s in range(self.problem.n_sectors):
             z, T, jac_y = layout.sector_state(x, s)
             values.append(self._hull[s].values(z, T))
-            jacobians.append(self._hull[s].k @ jac_y[:-1])
+            jacobians.append(self._hull[s].jacobian(T) @ jac_y)
         g = np.concatenate(values)
         if not g.size or g.max() <= CONSTRAINT_TOLERANCE:
             return x
@@ -1151,13 +1151,13 @@ def _plan(problem: TrajectoryProblem, *, initial=None,
             neighbouring problem's solution), or a list of them, each tried while the
             budget lasts, where None stands for ``DecisionLayout.initial_guess`` solved
             as a cold start (for energy loss with the continuation stage of
-            ``TrajectoryOptimizer._solve_sqp``); by default the plans of the same problem with the durations
-            held of ``DecisionLayout.initial_guess`` and, up to ``options.starts``, of that
-            guess stretched in one free sector after another, where any is free
-            (``_held_durations_starts``), else that guess. Further starts up to
-            ``options.starts`` perturb the first (``starts.perturbed``). A given start
-            that breaks the hull rows is moved onto them first
-            (``TrajectoryOptimizer.within_hull``). Where the solve
+            ``TrajectoryOptimizer._solve_sqp``); by default the plans of the same problem
+            with the durations held of ``DecisionLayout.initial_guess`` and, up to
+            ``options.starts``, of that guess stretched in one free sector after
+            another, where any is free (``_held_durations_starts``), else that guess.
+            Further starts up to ``options.starts`` perturb the first
+            (``starts.perturbed``). A given start that breaks the hull rows is moved
+            onto them first (``TrajectoryOptimizer.within_hull``). Where the solve
             from a given start finds nothing acceptable, the start itself is, if it
             passes the independent check: the optimizer's own rows may find a
             neighbouring problem's solution just outside (on this problem's collision

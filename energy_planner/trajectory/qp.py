@@ -184,11 +184,12 @@ def least_change(a: np.ndarray, b: np.ndarray, lower: np.ndarray, upper: np.ndar
 
         argmin ½‖d‖²  subject to  a d ≤ b,  lower ≤ d ≤ upper,  a_eq d = b_eq,
 
-    by DAQP (the identity needs no factorization); None where no d satisfies them."""
+    by DAQP; None where no d satisfies them."""
     n = a.shape[1]
     rows = np.ascontiguousarray(np.vstack([a, a_eq]))
     upper_all = np.concatenate([np.minimum(upper, INFINITY), b, b_eq])
-    lower_all = np.concatenate([np.maximum(lower, -INFINITY), np.full(len(b), -INFINITY), b_eq])
+    lower_all = np.concatenate([np.maximum(lower, -INFINITY), np.full(len(b), -INFINITY),
+                                b_eq])
     sense = np.zeros(len(upper_all), dtype=np.int32)
     sense[n + len(b):] = EQUALITY
     d, _, flag, _ = daqp.solve(np.eye(n), np.zeros(n), rows, upper_all, lower_all, sense)
