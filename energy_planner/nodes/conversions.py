@@ -9,6 +9,7 @@ from __future__ import annotations
 import contextlib
 import copy
 import dataclasses
+import hashlib
 import math
 from dataclasses import dataclass
 from typing import Mapping
@@ -631,6 +632,19 @@ def build_solve_msg(task: ProblemMsg, objective: Objective, duration_s: float | 
     msg.options.sample_period_s = ONE_SAMPLE_PERIOD_S
     set_warm_start(msg.options, warm_start)
     return msg
+
+
+def message_key(msg) -> str:
+    """A digest of a message's fields, equal for messages of equal fields (the serialized
+    bytes are not: their alignment padding is not zeroed). Floats by their exact repr."""
+    def fields(value):
+        if hasattr(value, 'get_fields_and_field_types'):
+            return tuple((name, fields(getattr(value, name)))
+                         for name in value.get_fields_and_field_types())
+        if isinstance(value, (str, bytes, int, float, bool)):
+            return value
+        return tuple(fields(v) for v in value)           # sequences and arrays
+    return hashlib.sha256(repr((type(msg).__name__, fields(msg))).encode()).hexdigest()
 
 
 def solve_from_plan(plan: TrajectoryPlan) -> Solve:

@@ -12,9 +12,15 @@ builds of different tasks run in parallel on different workers, on this host or 
 others of the same ROS domain. A worker that fails or vanishes mid-solve is replaced by
 the next one; if none can do a solve, the build fails naming that solve, and nothing is
 cached.
+
+A solve that several builds ask for alike (the same message) runs once
+(``SharedSolves``): the builds of one task for energy loss and for the shared DC bus both
+start with its minimum-time solve, and the shared bus also checks its T₁ against the
+per-joint energy-loss optimum at T₁, the other build's T₁ sample.
 """
 from __future__ import annotations
 
+import collections
 import dataclasses
 import threading
 import time
@@ -56,6 +62,8 @@ FAILED_WORKER_LAST_S = 60.0
 # wait when the machine is loaded).
 FIRST_DISCOVERY_WAIT_S = 2.0
 DISCOVERY_WAIT_S = 20.0
+# Solves ``SharedSolves`` keeps (a few kB each: a solve's spline).
+SHARED_SOLVES = 256
 
 
 class WorkerPool:
@@ -137,6 +145,50 @@ class WorkerPool:
         return response.result
 
 
+class SharedSolves:
+    """Solves shared by the builds of this node: a solve asked for again while it runs
+    waits for its result, and one asked for after it succeeded takes its result (the
+    solver is deterministic: the same message gives the same plan). Keyed by
+    ``conversions.message_key`` of the solve's message; the last SHARED_SOLVES kept. A
+    solve that fails is not kept: whoever waited for it solves it again (its build may
+    have been canceled)."""
+
+    def __init__(self, capacity: int = SHARED_SOLVES):
+        self.capacity = capacity
+        self._done = collections.OrderedDict()
+        self._running = {}
+        self._lock = threading.Lock()
+
+    def solve(self, key: str, compute, cancel, reuse: bool = True) -> Solve:
+        """compute() once for ``key``; ``cancel()`` ends a wait for another build's solve
+        (raising Canceled); ``reuse`` False computes anew (and keeps the result)."""
+        while True:
+            with self._lock:
+                if reuse and key in self._done:
+                    self._done.move_to_end(key)
+                    return self._done[key]
+                running = self._running.get(key)
+                if running is None:
+                    running = self._running[key] = threading.Event()
+                    break
+            while not running.wait(0.05):
+                if cancel():
+                    raise Canceled()
+            reuse = True
+        try:
+            result = compute()
+            with self._lock:
+                self._done[key] = result
+                self._done.move_to_end(key)
+                while len(self._done) > self.capacity:
+                    self._done.popitem(last=False)
+            return result
+        finally:
+            with self._lock:
+                del self._running[key]
+            running.set()
+
+
 class _WorkerUnavailable(Exception):
     pass
 
@@ -160,17 +212,24 @@ def _wait(future, timeout_s, cancel):
 
 class RosSolver:
     """``scheduling.build.TaskSolver`` over the workers' PlanTrajectory actions: each
-    request is the task's message with the call's objective and duration."""
+    request is the task's message with the call's objective and duration, solved once
+    for all builds alike (``shared``; ``reuse`` False: solved anew, as for a rebuild)."""
 
-    def __init__(self, pool: WorkerPool, problem_msg, cancel):
+    def __init__(self, pool: WorkerPool, problem_msg, cancel, shared: SharedSolves,
+                 reuse: bool = True):
         self.pool = pool
         self.problem_msg = problem_msg
         self.cancel = cancel
+        self.shared = shared
+        self.reuse = reuse
 
     def _solve(self, objective, duration_s, warm, what) -> Solve:
         msg = conversions.build_solve_msg(self.problem_msg, objective, duration_s,
                                           None if warm is None else warm.warm_start)
-        return conversions.solve_from_plan(self.pool.solve(msg, what, self.cancel).plan)
+        return self.shared.solve(
+            conversions.message_key(msg),
+            lambda: conversions.solve_from_plan(self.pool.solve(msg, what, self.cancel).plan),
+            self.cancel, self.reuse)
 
     def minimum_time(self, problem):
         return self._solve(Objective.TIME, None, None, 'minimum time (T1)')
@@ -227,6 +286,7 @@ class CostModelNode(Node):
         group = ReentrantCallbackGroup()
         self.pool = WorkerPool(self, self.get_parameter('workers').value, solve_timeout_s,
                                group)
+        self.shared = SharedSolves()
         self.publisher = self.create_publisher(CostModelMsg, 'cost_models', qos.COST_MODELS)
         self.create_service(GetCostModel, 'get_cost_model', self._on_get, callback_group=group)
         self._action = ActionServer(
@@ -338,7 +398,8 @@ class CostModelNode(Node):
                     cost=float(p.cost), progress=p.fraction))
 
             started = time.monotonic()
-            solver = RosSolver(self.pool, goal.problem, lambda: goal_handle.is_cancel_requested)
+            solver = RosSolver(self.pool, goal.problem, lambda: goal_handle.is_cancel_requested,
+                               self.shared, reuse=not goal.rebuild)
             model = build_cost_model(problem, solver, t_max_s=goal.t_max_s or None,
                                      long_time_factor=self.long_time_factor,
                                      value_weight=goal.value_weight or self.value_weight,
