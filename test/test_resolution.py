@@ -19,10 +19,16 @@ def effort_problem(robot, **options):
                              Duration.given(2.0), SolverOptions(time_budget_s=60.0, **options))
 
 
-def test_the_ladder_grows_by_half_up_to_its_top():
-    assert resolution.ladder(5, 16) == [5, 8, 12, 16]
+def test_the_ladder_takes_the_fewest_rungs_that_at_most_double_evenly_in_log_k():
+    assert resolution.ladder(5, 16) == [5, 9, 16]
     assert resolution.ladder(4, 9) == [4, 6, 9]
+    assert resolution.ladder(5, 10) == [5, 10]
+    assert resolution.ladder(2, 16) == [2, 4, 8, 16]
     assert resolution.ladder(5, 5) == resolution.ladder(5, 0) == [5]
+    for k, top in [(3, 4), (5, 11), (5, 64), (7, 50)]:
+        rungs = resolution.ladder(k, top)
+        assert rungs[0] == k and rungs[-1] == top and rungs == sorted(set(rungs))
+        assert all(b <= resolution.MAX_RUNG_GROWTH * a for a, b in zip(rungs, rungs[1:]))
 
 
 def test_a_rung_keeps_two_quadrature_points_per_knot_span_and_the_budget_left(ur10):

@@ -3,13 +3,15 @@
 An optimum that rides its limits and switches between them (effort plans do, and energy
 plans where they accelerate from rest) costs less with every knot span: a cubic spline
 spends one on every switch, so the cost falls as the spans shorten (docs/BENCHMARKS.md,
-"Plan quality against the best known optima"). The ladder
+"Plan quality against the best known optima"). The ladder from k₀ =
+interior_control_points to k_max = ``max_interior_control_points`` takes the fewest rungs
+that grow k by at most MAX_RUNG_GROWTH each, evenly in log k,
 
-    k₀ = interior_control_points,   k_{i+1} = min(k_i + ⌈k_i / 2⌉, k_max)
+    n = ⌈log(k_max / k₀) / log MAX_RUNG_GROWTH⌉,   k_i = ⌈k₀ (k_max / k₀)^(i/n)⌉,
 
-solves at k₀, then at every next rung warm-started from the last plan by least squares on
-the same curve (``DecisionLayout.warm_start``), and stops where a rung improves the cost by
-less than ``refinement_tolerance`` (relative), or at k_max = ``max_interior_control_points``.
+(5, 9, 16 from 5 to 16), solves at k₀, then at every next rung warm-started from the last
+plan by least squares on the same curve (``DecisionLayout.warm_start``), and stops where a
+rung improves the cost by less than ``refinement_tolerance`` (relative), or at k_max.
 Every rung keeps at least 2k + 4 Gauss–Legendre points (two per knot span and more), and
 the plan returned is the cheapest that held every limit.
 """
@@ -23,13 +25,22 @@ from typing import Callable
 from energy_planner.trajectory.problem import TrajectoryProblem
 from energy_planner.trajectory.result import PlanResult
 
+# The most a rung multiplies k by. Measured on the reference problems and our own refined
+# from 5 to 16 (bench/optimality.py's plans), against k_{i+1} = k_i + ⌈k_i / 2⌉ (5, 8, 12,
+# 16): 22 % fewer SQP iterations (538 → 420 on P1–P6), P5 1.45 → 0.83 s, P6 1.84 → 1.11
+# s, O4 2.2 → 1.6 s, O5 4.2 → 2.6 s (CPU time, back to back); every cost within 0.02 % of
+# its own but O2 −0.21 % and O3 +0.77 %. Growth 2 (5, 10, 16): P3 +0.56 %.
+MAX_RUNG_GROWTH = 2.0
+
 
 def ladder(k: int, k_max: int) -> list[int]:
-    """The rungs k₀ = k < k₁ < … ≤ k_max (just [k] where k_max ≤ k)."""
-    rungs = [k]
-    while rungs[-1] < k_max:
-        rungs.append(min(rungs[-1] + math.ceil(rungs[-1] / 2), k_max))
-    return rungs
+    """The rungs k₀ = k < k₁ < … < k_n = k_max of the module docstring (just [k] where
+    k_max ≤ k)."""
+    if k_max <= k:
+        return [k]
+    n = math.ceil(math.log(k_max / k) / math.log(MAX_RUNG_GROWTH) - 1e-9)
+    return [k] + [min(math.ceil(k * (k_max / k) ** (i / n) - 1e-9), k_max)
+                  for i in range(1, n + 1)]
 
 
 def at_rung(problem: TrajectoryProblem, k: int, budget_s: float) -> TrajectoryProblem:
