@@ -390,3 +390,25 @@ def test_a_t1_within_the_bound_is_kept(ur10, objective, solves):
     assert solver.calls[1] == ('at_duration', t1, 'fastest')
     assert [c for c in solver.calls if c[0] == 'at_duration' and c[1] == t1] == \
         [('at_duration', t1, 'fastest')] * solves
+
+
+def test_the_model_stays_at_or_above_a_stationary_cheapest_sample():
+    """Samples of a curve with a plateau beyond its optimum T₂ = 2 s (slope zero there,
+    as the build gives the free-time optimum): the fitted form dips below C*(T₂) between
+    T₂ and the next sample; the model does not, and its slope is zero where it is held.
+    The same samples with a slope at T₂ (no stationary point) are left as they are."""
+    times = np.array([1.0, 2.0, 4.0, 6.0, 8.0])
+    costs = np.array([30.0, 10.0, 10.5, 16.0, 22.0])
+    slopes = np.array([-60.0, 0.0, 1.0, 3.0, 3.0])
+    samples = [CostSample(*s) for s in zip(times, costs, slopes)]
+    model = fit(ModelForm.EFFORT, samples)
+    grid = np.linspace(1.0, 8.0, 400)
+    unclamped = ModelForm.EFFORT.basis(grid) @ model.coefficients + model._residual(grid)
+    assert unclamped.min() < 10.0 - 0.1, 'the form should dip below C*(T2) here'
+    assert model(grid).min() == pytest.approx(10.0)
+    held = unclamped < 10.0
+    np.testing.assert_array_equal(model.slope(grid)[held], 0.0)
+    np.testing.assert_allclose(model(times), costs, rtol=1e-12)
+    sloped = fit(ModelForm.EFFORT, [CostSample(t, c, 0.5 if t == 2.0 else s)
+                                    for t, c, s in zip(times, costs, slopes)])
+    assert sloped(grid).min() < 10.0

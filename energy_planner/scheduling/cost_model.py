@@ -28,6 +28,17 @@ interpolated by the monotone piecewise cubic of Fritsch and Carlson,
 so that it passes through every optimization and, between two of them, moves by a
 cubic of the residuals that overshoots neither neighbour. The build adds samples between
 the four (``build``), where the residual would otherwise be left to the form.
+
+Where the cheapest sample is a stationary point of C*, dC*/dT = 0 there (the free-time
+optimum T₂, as the build gives it), it is the least energy the task was found to need,
+and the model is held at or above it:
+
+    C(T) = max(Σ_p G_p T^p + r(T), C*(T₂)),
+
+since the form's own minimum need not lie at T₂: on P5 of the shared benchmark the form
+plus residual dipped 1.9 % below C*(T₂) between T₂ and the sample after it (4.2 % below
+the swept C*(T) there), a saving no solve had shown. Samples of a cheapest point with a
+slope (a curve whose minimum lies between them) leave the model as it is.
 """
 from __future__ import annotations
 
@@ -106,18 +117,25 @@ class CostModel:
 
     def __post_init__(self):
         times = np.array([s.time_s for s in self.samples], dtype=float)
-        residuals = np.array([s.cost for s in self.samples], dtype=float) - \
-            self.form.basis(times) @ self.coefficients
+        costs = np.array([s.cost for s in self.samples], dtype=float)
+        residuals = costs - self.form.basis(times) @ self.coefficients
         object.__setattr__(self, '_residual', MonotoneCubic(times, residuals))
+        cheapest = self.samples[int(np.argmin(costs))] if len(costs) else None
+        object.__setattr__(self, '_least', cheapest.cost if cheapest is not None and
+                           cheapest.slope == 0.0 else -np.inf)
+
+    def _unclamped(self, t) -> np.ndarray:
+        return self.form.basis(t) @ self.coefficients + self._residual(t)
 
     def __call__(self, t):
-        """C*(T); a scalar for a scalar T, else an array."""
-        value = self.form.basis(t) @ self.coefficients + self._residual(t)
+        """C*(T) (module docstring); a scalar for a scalar T, else an array."""
+        value = np.maximum(self._unclamped(t), self._least)
         return float(value[0]) if np.ndim(t) == 0 else value
 
     def slope(self, t):
-        """dC*/dT."""
+        """dC*/dT (zero where the model is held at the free-time optimum)."""
         value = self.form.basis_derivative(t) @ self.coefficients + self._residual.slope(t)
+        value = np.where(self._unclamped(t) < self._least, 0.0, value)
         return float(value[0]) if np.ndim(t) == 0 else value
 
     def to_dict(self) -> dict:
