@@ -281,8 +281,7 @@ def markdown(data) -> str:
         f'P1 reference (cheapest plan clearing the margin among {reference["starts"]} starts '
         f'with and {reference["starts"]} without the clearance rows): '
         f'{common.fmt(reference["cost"], 6)} (from the run with collisions '
-        f'{reference["from"]}). Solves end at a wall-clock budget, so on a loaded machine '
-        f'a plan that stops at it (P5, P6 and the cell task) may differ between runs.', '',
+        f'{reference["from"]}).', '',
         f'One evaluation at P1\'s initial guess (objective, every row, the working set\'s '
         f'Jacobian): {common.ms(ev["off"])} ms without, {common.ms(ev["on"])} ms with the '
         f'clearance rows ({ev["rows"]} rows, {ev["samples_per_sector"]} samples, bound '
