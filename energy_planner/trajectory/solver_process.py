@@ -80,7 +80,7 @@ def _serve(conn, canceled) -> None:
 
         try:
             reply = ('result', plan(problem, initial=initial, feedback=feedback,
-                                    cancel=canceled.is_set))
+                                    cancel=lambda: bool(canceled.value)))
         except Exception as error:      # re-raised in the caller
             reply = ('error', error)
         try:
@@ -105,7 +105,10 @@ class SolverProcess:
 
     def __init__(self):
         self._conn, child = _CONTEXT.Pipe()
-        self._canceled = _CONTEXT.Event()
+        # The cancel flag, in shared memory: a byte, not an Event, whose named semaphores
+        # outlive a parent that is ended before it releases them (the resource tracker
+        # then reports them leaked).
+        self._canceled = _CONTEXT.RawValue('b', 0)
         self._process = _CONTEXT.Process(target=_serve, args=(child, self._canceled),
                                          name='energy_planner-solver', daemon=True)
         self._process.start()
@@ -134,7 +137,7 @@ class SolverProcess:
              cancel: Callable[[], bool] | None = None) -> PlanResult | Stopped:
         """``optimizer.plan`` in the child, or Stopped when it had to be ended (the
         process is then gone). Raises what plan raised, or SolverProcessDied."""
-        self._canceled.clear()
+        self._canceled.value = 0
         best, last = None, None
         started = time.monotonic()
         self._conn.send((problem, initial))
@@ -161,8 +164,8 @@ class SolverProcess:
             if not self._process.is_alive() and not self._conn.poll():
                 raise self._died()
             now = time.monotonic()
-            if cancel is not None and not self._canceled.is_set() and cancel():
-                self._canceled.set()
+            if cancel is not None and not self._canceled.value and cancel():
+                self._canceled.value = 1
                 stop_at = min(stop_at, now + CANCEL_GRACE_S)
             if now >= stop_at:
                 self.stop()
