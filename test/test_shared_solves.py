@@ -1,7 +1,6 @@
 """The cost_model node's solves shared between builds (``SharedSolves``), and the key
 they are shared by (``conversions.message_key``)."""
 import threading
-import time
 
 import pytest
 
@@ -23,6 +22,21 @@ def slow(result, calls, started=None, release=None):
     return compute
 
 
+def waiting_solve(shared, key, compute, results):
+    """shared.solve(key, compute) on a thread of its own, its result appended to
+    ``results``; returns (the thread, an event set once that solve waits for another:
+    its cancel() is polled only while it waits)."""
+    waiting = threading.Event()
+
+    def cancel():
+        waiting.set()
+        return False
+    thread = threading.Thread(target=lambda: results.append(shared.solve(key, compute,
+                                                                         cancel)))
+    thread.start()
+    return thread, waiting
+
+
 def test_a_solve_asked_for_while_it_runs_is_computed_once_and_both_get_it():
     shared, calls, started, release = SharedSolves(), [], threading.Event(), threading.Event()
     results = []
@@ -30,10 +44,8 @@ def test_a_solve_asked_for_while_it_runs_is_computed_once_and_both_get_it():
         shared.solve('k', slow('first', calls, started, release), lambda: False)))
     first.start()
     assert started.wait(10)
-    second = threading.Thread(target=lambda: results.append(
-        shared.solve('k', slow('second', calls), lambda: False)))
-    second.start()
-    time.sleep(0.2)
+    second, waiting = waiting_solve(shared, 'k', slow('second', calls), results)
+    assert waiting.wait(10)
     assert results == []                    # the second waits for the first
     release.set()
     first.join(10)
@@ -62,10 +74,8 @@ def test_a_failed_solve_is_not_kept_and_the_waiting_build_solves_it_itself():
     thread = threading.Thread(target=first)
     thread.start()
     assert started.wait(10)
-    waiter = threading.Thread(target=lambda: results.append(
-        shared.solve('k', slow('again', calls), lambda: False)))
-    waiter.start()
-    time.sleep(0.2)
+    waiter, waiting = waiting_solve(shared, 'k', slow('again', calls), results)
+    assert waiting.wait(10)
     release.set()
     thread.join(10)
     waiter.join(10)

@@ -29,7 +29,8 @@ from energy_planner.trajectory.result import PlanResult
 # from 5 to 16 (bench/optimality.py's plans), against k_{i+1} = k_i + ⌈k_i / 2⌉ (5, 8, 12,
 # 16): 22 % fewer SQP iterations (538 → 420 on P1–P6), P5 1.45 → 0.83 s, P6 1.84 → 1.11
 # s, O4 2.2 → 1.6 s, O5 4.2 → 2.6 s (CPU time, back to back); every cost within 0.02 % of
-# its own but O2 −0.21 % and O3 +0.77 %. Growth 2 (5, 10, 16): P3 +0.56 %.
+# its own but O2 −0.21 % and O3 +0.77 %. Doubling capped at k_max (5, 10, 16): P3
+# +0.56 %.
 MAX_RUNG_GROWTH = 2.0
 
 
