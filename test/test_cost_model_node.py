@@ -136,14 +136,16 @@ def test_a_missing_worker_is_skipped_and_no_worker_fails_the_build_by_name(tmp_p
                                                                           succeeds):
     cache = tmp_path / 'models.sqlite'
 
+    # A namespace of their own: the module's session (the same DDS domain) has a
+    # plan_trajectory worker too, which would take this test's goals as well.
     def worker(context):
-        return TrajectoryServiceNode(context=context)
+        return TrajectoryServiceNode(context=context, namespace='/skip')
 
     def cost_model(context):
-        return CostModelNode(context=context, parameter_overrides=[
+        return CostModelNode(context=context, namespace='/skip', parameter_overrides=[
             Parameter('cache_path', value=str(cache)), Parameter('workers', value=workers)])
     with ros_session(worker, cost_model) as (executor, client_node, (_, node)):
-        client = ActionClient(client_node, BuildCostModel, 'build_cost_model')
+        client = ActionClient(client_node, BuildCostModel, '/skip/build_cost_model')
         try:
             answer, _ = build((executor, client, None, None),
                               BuildCostModel.Goal(task_id='p1', problem=task()))
