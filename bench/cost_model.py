@@ -27,7 +27,10 @@ Then the assumptions and the machinery around the model:
   points (``cost_model_parameters.png``, with γ against T);
 * the cache query time (``scheduling.cache.CostModelCache.get``);
 * build throughput over ROS with 1 and 2 trajectory_service workers behind one
-  cost_model node (subprocesses in a private ROS domain; skipped by ``--quick``).
+  cost_model node (subprocesses in a private ROS domain; skipped by ``--quick``);
+* every cost model of the demo's cell (``make demo``), each built alone with
+  ``LocalSolver``: its wall and CPU time against CELL_BUILD_TARGET_S (skipped by
+  ``--quick``).
 
 ``run(out_dir)`` writes ``cost_model_benchmark.json`` and the two PNGs into ``out_dir``
 and returns the markdown section for BENCHMARKS.md.
@@ -54,6 +57,8 @@ if __package__ in (None, ''):        # run as a script: make `bench` importable
 import numpy as np
 
 from bench import common
+from energy_planner.cell_file import load_cell
+from energy_planner.nodes import demo
 from energy_planner.problem_file import ProblemSpec, load_problem_file
 from energy_planner.scheduling.build import (INTERMEDIATE_GAP, INTERMEDIATE_STAGE, T1_MARGIN,
                                              LocalSolver, Solve, build_cost_model)
@@ -98,6 +103,9 @@ THROUGHPUT_VARIANTS = ('executable', 'workaround')
 WORKAROUND_THREADS = THROUGHPUT_GOALS + 2
 STOP_TIMEOUT_S = 10.0                # after SIGINT, before SIGKILL
 LOG_TAIL_CHARS = 2000
+
+# One cost-model build of the demo's cell, alone on the machine, at most this long.
+CELL_BUILD_TARGET_S = 30.0
 
 UNITS = {Objective.EFFORT: 'N²·m²·s', Objective.ENERGY_LOSS: 'J',
          Objective.ENERGY_LOSS_SHARED_BUS: 'J'}
@@ -914,6 +922,15 @@ def _targets(data: dict) -> list[dict]:
                        f'{common.ms(c["get_s"]["median"])} ms median of {c["calls"]} calls '
                        f'(min {common.ms(c["get_s"]["min"])}, max '
                        f'{common.ms(c["get_s"]["max"])})'))
+    builds = data['cell_builds'].get('builds')
+    if builds:
+        slowest = max(builds, key=lambda b: b['wall_s'])
+        within = sum(b['ok'] and b['wall_s'] <= CELL_BUILD_TARGET_S for b in builds)
+        out.append(_target(
+            f'every build of the demo cell ≤ {CELL_BUILD_TARGET_S:g} s, alone',
+            within == len(builds),
+            f'{within} of {len(builds)} within; slowest {slowest["objective"]}, '
+            f'{slowest["task"]}: {slowest["wall_s"]:.1f} s'))
     return out
 
 
@@ -1184,9 +1201,68 @@ def markdown(data: dict) -> str:
                 ('models read back identical', common.fmt(c['round_trip_identical']))]), '']
 
     out += _throughput_markdown(data['throughput'])
+    out += _cell_builds_markdown(data['cell_builds'])
 
     out += common.targets_markdown(data['targets'])
     return '\n'.join(out)
+
+
+# --- the demo cell's builds -------------------------------------------------------------
+
+def _cell_builds() -> dict:
+    """Every cost model that ``make demo`` builds (``demo.cost_models``: per objective of
+    the demo, per robot whose group's models it holds, from home and from the place pose),
+    each built alone by ``build_cost_model(problem, LocalSolver())`` with default options:
+    wall and CPU time, solves, form and form error at the samples. In the cost_model node
+    the energy-loss and shared-bus builds of a task share their minimum-time and per-joint
+    T1 solves; alone, each build makes all of its own."""
+    cell = load_cell(demo.CELL)
+    builds = []
+    for objective in demo.OBJECTIVES:
+        for i, robot in enumerate(cell.robots):
+            if cell.model_robot(i) != i:
+                continue
+            for from_home in (True, False):
+                label = f'{robot.name} from {"home" if from_home else "place"}'
+                common.progress(f'  {objective}, {label}')
+                problem = cell.task_problem(i, Objective(objective), from_home=from_home)
+                solver = _RecordingSolver()
+                record = {'objective': objective, 'task': label}
+                wall, cpu = time.perf_counter(), time.process_time()
+                try:
+                    model = build_cost_model(problem, solver)
+                except Exception as error:
+                    record.update(ok=False, error=f'{type(error).__name__}: {error}')
+                    model = None
+                record.update(wall_s=time.perf_counter() - wall,
+                              cpu_s=time.process_time() - cpu, solves=len(solver.solves))
+                if model is not None:
+                    record.update(ok=True, fit_error_samples=model.max_relative_error,
+                                  t_min_s=model.t_min_s, t_max_s=model.t_max_s)
+                common.progress(f'    {record["wall_s"]:.1f} s, {record["solves"]} solves'
+                                + ('' if record['ok'] else f': {record["error"]}'))
+                builds.append(record)
+    return {'cell': demo.CELL, 'builds': builds}
+
+
+def _cell_builds_markdown(c: dict) -> list[str]:
+    out = ['### The demo cell\'s builds', '']
+    if c.get('skipped'):
+        return out + [f'Skipped: {c["skipped"]}.', '']
+    out += [f'Every cost model that `make demo` builds for cell `{c["cell"]}`, one after '
+            'another in the benchmark\'s process, each by `build_cost_model(problem, '
+            'LocalSolver())` with default options (collision clearance on): the computation '
+            'of one BuildCostModel goal on an otherwise idle machine, without its transport '
+            'to the workers. (In the '
+            'demo, two builds run at once on this 2-core machine, and a task\'s energy-loss '
+            'and shared-bus builds share their minimum-time and per-joint T1 solves.)', '']
+    rows = [(b['objective'], b['task'], f'{b["wall_s"]:.1f}', f'{b["cpu_s"]:.1f}',
+             b['solves'], _pct(b['fit_error_samples']) if b['ok'] else b['error'],
+             f'{b["t_min_s"]:.3f} – {b["t_max_s"]:.3f}' if b['ok'] else '—')
+            for b in c['builds']]
+    out += [common.table(('objective', 'task', 'wall [s]', 'CPU [s]', 'solves',
+                          'form error at samples', 'T1 – T4 [s]'), rows), '']
+    return out
 
 
 # --- the section ----------------------------------------------------------------------------
@@ -1276,6 +1352,12 @@ def run(out_dir: Path, quick: bool = False) -> dict:
                 common.progress(f'  speed-up 2 vs 1 worker ({variant}): {speedup:.2f}×')
         if data['throughput'].get('error'):
             common.progress(f'  throughput failed: {data["throughput"]["error"]}')
+
+    if quick:
+        data['cell_builds'] = {'skipped': 'quick run (`--quick`)'}
+    else:
+        common.progress(f'cost_model: the builds of the demo cell {demo.CELL}')
+        data['cell_builds'] = _cell_builds()
 
     data['targets'] = _targets(data)
     data['elapsed_s'] = time.monotonic() - started
