@@ -58,7 +58,6 @@ import numpy as np
 
 from bench import common
 from energy_planner.cell_file import load_cell
-from energy_planner.nodes import demo
 from energy_planner.problem_file import ProblemSpec, load_problem_file
 from energy_planner.scheduling.build import (INTERMEDIATE_GAP, INTERMEDIATE_STAGE, T1_MARGIN,
                                              LocalSolver, Solve, build_cost_model)
@@ -1216,6 +1215,9 @@ def _cell_builds() -> dict:
     wall and CPU time, solves, form and form error at the samples. In the cost_model node
     the energy-loss and shared-bus builds of a task share their minimum-time and per-joint
     T1 solves; alone, each build makes all of its own."""
+    from energy_planner.nodes import demo          # ROS: imported where it is needed
+
+    common.progress(f'cost_model: the builds of the demo cell {demo.CELL}')
     cell = load_cell(demo.CELL)
     builds = []
     for objective in demo.OBJECTIVES:
@@ -1356,7 +1358,6 @@ def run(out_dir: Path, quick: bool = False) -> dict:
     if quick:
         data['cell_builds'] = {'skipped': 'quick run (`--quick`)'}
     else:
-        common.progress(f'cost_model: the builds of the demo cell {demo.CELL}')
         data['cell_builds'] = _cell_builds()
 
     data['targets'] = _targets(data)
