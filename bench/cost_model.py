@@ -1209,41 +1209,33 @@ def markdown(data: dict) -> str:
 # --- the demo cell's builds -------------------------------------------------------------
 
 def _cell_builds() -> dict:
-    """Every cost model that ``make demo`` builds (``demo.cost_models``: per objective of
-    the demo, per robot whose group's models it holds, from home and from the place pose),
-    each built alone by ``build_cost_model(problem, LocalSolver())`` with default options:
-    wall and CPU time, solves, form and form error at the samples. In the cost_model node
-    the energy-loss and shared-bus builds of a task share their minimum-time and per-joint
-    T1 solves; alone, each build makes all of its own."""
+    """Every cost model that ``make demo`` builds (``demo.model_tasks``), each built alone
+    by ``build_cost_model(problem, LocalSolver())`` with default options: wall and CPU
+    time, solves, the form error at the samples and [T1, T4]. In the cost_model node the
+    energy-loss and shared-bus builds of a task share their minimum-time and per-joint T1
+    solves; alone, each build makes all of its own."""
     from energy_planner.nodes import demo          # ROS: imported where it is needed
 
     common.progress(f'cost_model: the builds of the demo cell {demo.CELL}')
-    cell = load_cell(demo.CELL)
     builds = []
-    for objective in demo.OBJECTIVES:
-        for i, robot in enumerate(cell.robots):
-            if cell.model_robot(i) != i:
-                continue
-            for from_home in (True, False):
-                label = f'{robot.name} from {"home" if from_home else "place"}'
-                common.progress(f'  {objective}, {label}')
-                problem = cell.task_problem(i, Objective(objective), from_home=from_home)
-                solver = _RecordingSolver()
-                record = {'objective': objective, 'task': label}
-                wall, cpu = time.perf_counter(), time.process_time()
-                try:
-                    model = build_cost_model(problem, solver)
-                except Exception as error:
-                    record.update(ok=False, error=f'{type(error).__name__}: {error}')
-                    model = None
-                record.update(wall_s=time.perf_counter() - wall,
-                              cpu_s=time.process_time() - cpu, solves=len(solver.solves))
-                if model is not None:
-                    record.update(ok=True, fit_error_samples=model.max_relative_error,
-                                  t_min_s=model.t_min_s, t_max_s=model.t_max_s)
-                common.progress(f'    {record["wall_s"]:.1f} s, {record["solves"]} solves'
-                                + ('' if record['ok'] else f': {record["error"]}'))
-                builds.append(record)
+    for objective, label, problem in demo.model_tasks(load_cell(demo.CELL)):
+        common.progress(f'  {objective}, {label}')
+        solver = _RecordingSolver()
+        record = {'objective': objective, 'task': label}
+        wall, cpu = time.perf_counter(), time.process_time()
+        try:
+            model = build_cost_model(problem, solver)
+        except Exception as error:
+            record.update(ok=False, error=f'{type(error).__name__}: {error}')
+            model = None
+        record.update(wall_s=time.perf_counter() - wall, cpu_s=time.process_time() - cpu,
+                      solves=len(solver.solves))
+        if model is not None:
+            record.update(ok=True, fit_error_samples=model.max_relative_error,
+                          t_min_s=model.t_min_s, t_max_s=model.t_max_s)
+        common.progress(f'    {record["wall_s"]:.1f} s, {record["solves"]} solves'
+                        + ('' if record['ok'] else f': {record["error"]}'))
+        builds.append(record)
     return {'cell': demo.CELL, 'builds': builds}
 
 

@@ -192,34 +192,40 @@ def run(args) -> int:
     return 1 if failed else 0
 
 
-def cost_models(node, cell, built_before: float = math.inf) -> tuple[dict, list]:
-    """{objective: [(label, CostModel)]}: the models of every robot's tasks, from the
-    cost_model node's cache (GetCostModel by the task's definition); one per group of
-    robots placed alike (``Cell.model_robot``), labelled with all their names. And the
-    same models as ``demo_page.ModelUse``, from the cache where built before
-    ``built_before`` (s since the epoch)."""
-    client = node.create_client(GetCostModel, '/get_cost_model')
-    models, uses = {}, []
-    if not client.wait_for_service(timeout_sec=10.0):
-        return models, uses
+def model_tasks(cell):
+    """(objective, label, task problem) of every cost model the demo's schedules use: per
+    objective of OBJECTIVES, one per group of robots placed alike (``Cell.model_robot``),
+    labelled with all their names, from home and from the place pose."""
     for objective in OBJECTIVES:
-        for i, r in enumerate(cell.robots):
+        for i in range(len(cell.robots)):
             if cell.model_robot(i) != i:
                 continue
             names = '/'.join(o.name for k, o in enumerate(cell.robots)
                              if cell.model_robot(k) == i)
             for from_home in (True, False):
-                problem = cell.task_problem(i, Objective(objective), from_home=from_home)
-                future = client.call_async(GetCostModel.Request(
-                    problem=conversions.problem_to_msg(problem)))
-                rclpy.spin_until_future_complete(node, future, timeout_sec=10.0)
-                response = future.result()
-                if response is not None and response.success:
-                    label = f'{names} from {"home" if from_home else "place"}'
-                    models.setdefault(objective, []).append(
-                        (label, conversions.cost_model_from_msg(response.model)))
-                    built_at = seconds_from_time(response.model.built_at)
-                    uses.append(demo_page.ModelUse(objective, label, built_at < built_before))
+                yield (objective, f'{names} from {"home" if from_home else "place"}',
+                       cell.task_problem(i, Objective(objective), from_home=from_home))
+
+
+def cost_models(node, cell, built_before: float = math.inf) -> tuple[dict, list]:
+    """{objective: [(label, CostModel)]}: the models of ``model_tasks``, from the
+    cost_model node's cache (GetCostModel by the task's definition). And the same models
+    as ``demo_page.ModelUse``, from the cache where built before ``built_before`` (s since
+    the epoch)."""
+    client = node.create_client(GetCostModel, '/get_cost_model')
+    models, uses = {}, []
+    if not client.wait_for_service(timeout_sec=10.0):
+        return models, uses
+    for objective, label, problem in model_tasks(cell):
+        future = client.call_async(GetCostModel.Request(
+            problem=conversions.problem_to_msg(problem)))
+        rclpy.spin_until_future_complete(node, future, timeout_sec=10.0)
+        response = future.result()
+        if response is not None and response.success:
+            models.setdefault(objective, []).append(
+                (label, conversions.cost_model_from_msg(response.model)))
+            built_at = seconds_from_time(response.model.built_at)
+            uses.append(demo_page.ModelUse(objective, label, built_at < built_before))
     return models, uses
 
 
