@@ -29,8 +29,8 @@ Then the assumptions and the machinery around the model:
 * build throughput over ROS with 1 and 2 trajectory_service workers behind one
   cost_model node (subprocesses in a private ROS domain; skipped by ``--quick``);
 * every cost model of the demo's cell (``make demo``), each built alone with
-  ``LocalSolver``: its wall and CPU time against CELL_BUILD_TARGET_S (skipped by
-  ``--quick``).
+  ``LocalSolver`` on a solver process per CPU (as ``energy-planner cost-model`` builds):
+  its wall and CPU time against CELL_BUILD_TARGET_S (skipped by ``--quick``).
 
 ``run(out_dir)`` writes ``cost_model_benchmark.json`` and the two PNGs into ``out_dir``
 and returns the markdown section for BENCHMARKS.md.
@@ -68,6 +68,7 @@ from energy_planner.trajectory.objective import Objective
 from energy_planner.trajectory.optimizer import LIMIT_TOLERANCE, check, plan
 from energy_planner.trajectory.problem import Duration, SolverOptions, TrajectoryProblem
 from energy_planner.trajectory.sensitivity import duration_slope
+from energy_planner.trajectory.solver_process import SolverPool
 
 NAME = 'cost_model'
 JSON_NAME = 'cost_model_benchmark.json'
@@ -128,8 +129,8 @@ def _target(name: str, passed: bool, detail: str) -> dict:
 class _RecordingSolver(LocalSolver):
     """``LocalSolver`` that keeps every solve of the build, with its wall time."""
 
-    def __init__(self):
-        super().__init__()
+    def __init__(self, pool=None):
+        super().__init__(pool=pool)
         self.solves: list[dict] = []
         self.solutions: list[tuple[str, Solve]] = []
         self.fastest: Solve | None = None
@@ -930,6 +931,10 @@ def _targets(data: dict) -> list[dict]:
             within == len(builds),
             f'{within} of {len(builds)} within; slowest {slowest["objective"]}, '
             f'{slowest["task"]}: {slowest["wall_s"]:.1f} s'))
+        same = sum(b.get('same_in_process', False) for b in builds)
+        out.append(_target('every build of the demo cell the same on the solver processes as '
+                           'in process', same == len(builds),
+                           f'{same} of {len(builds)} the same to the bit'))
     return out
 
 
@@ -1210,52 +1215,86 @@ def markdown(data: dict) -> str:
 
 def _cell_builds() -> dict:
     """Every cost model that ``make demo`` builds (``demo.model_tasks``), each built alone
-    by ``build_cost_model(problem, LocalSolver())`` with default options: wall and CPU
-    time, solves, the form error at the samples and [T1, T4]. In the cost_model node the
-    energy-loss and shared-bus builds of a task share their minimum-time and per-joint T1
-    solves; alone, each build makes all of its own."""
+    as ``energy-planner cost-model`` builds, by ``build_cost_model(problem,
+    LocalSolver(pool=SolverPool(CPUs)))`` with default options: wall time, the CPU time of
+    the solver processes, solves, the form error at the samples and [T1, T4]. In the
+    cost_model node the energy-loss and shared-bus builds of a task share their
+    minimum-time and per-joint T1 solves; alone, each build makes all of its own."""
     from energy_planner.nodes import demo          # ROS: imported where it is needed
 
+    processes = len(os.sched_getaffinity(0))
     common.progress(f'cost_model: the builds of the demo cell {demo.CELL}')
     builds = []
-    for objective, label, problem in demo.model_tasks(load_cell(demo.CELL)):
-        common.progress(f'  {objective}, {label}')
-        solver = _RecordingSolver()
-        record = {'objective': objective, 'task': label}
-        wall, cpu = time.perf_counter(), time.process_time()
-        try:
-            model = build_cost_model(problem, solver)
-        except Exception as error:
-            record.update(ok=False, error=f'{type(error).__name__}: {error}')
-            model = None
-        record.update(wall_s=time.perf_counter() - wall, cpu_s=time.process_time() - cpu,
-                      solves=len(solver.solves))
-        if model is not None:
-            record.update(ok=True, fit_error_samples=model.max_relative_error,
-                          t_min_s=model.t_min_s, t_max_s=model.t_max_s)
-        common.progress(f'    {record["wall_s"]:.1f} s, {record["solves"]} solves'
-                        + ('' if record['ok'] else f': {record["error"]}'))
-        builds.append(record)
-    return {'cell': demo.CELL, 'builds': builds}
+    pool = SolverPool(processes)
+    try:
+        for objective, label, problem in demo.model_tasks(load_cell(demo.CELL)):
+            common.progress(f'  {objective}, {label}')
+            solver = _RecordingSolver(pool)
+            record = {'objective': objective, 'task': label}
+            wall, cpu = time.perf_counter(), _cpu_time_s(pool.pids)
+            try:
+                model = build_cost_model(problem, solver)
+            except Exception as error:
+                record.update(ok=False, error=f'{type(error).__name__}: {error}')
+                model = None
+            record.update(wall_s=time.perf_counter() - wall,
+                          cpu_s=_cpu_time_s(pool.pids) - cpu, solves=len(solver.solves))
+            if model is not None:
+                record.update(ok=True, fit_error_samples=model.max_relative_error,
+                              t_min_s=model.t_min_s, t_max_s=model.t_max_s)
+                wall = time.perf_counter()
+                here = build_cost_model(problem, LocalSolver())
+                record.update(in_process_wall_s=time.perf_counter() - wall,
+                              same_in_process=_same(here, model))
+            common.progress(f'    {record["wall_s"]:.1f} s, {record["solves"]} solves'
+                            + ('' if record['ok'] else f': {record["error"]}'))
+            builds.append(record)
+    finally:
+        pool.close()
+    return {'cell': demo.CELL, 'solver_processes': processes, 'builds': builds}
+
+
+def _same(a: CostModel, b: CostModel) -> bool:
+    """Whether two models have the same samples and coefficients, to the bit."""
+    return np.array_equal([dataclasses.astuple(x) for x in a.samples],
+                          [dataclasses.astuple(x) for x in b.samples], equal_nan=True) and \
+        np.array_equal(a.coefficients, b.coefficients)
+
+
+def _cpu_time_s(pids) -> float:
+    """User and system CPU time of the processes ``pids`` so far [s] (/proc)."""
+    ticks = 0
+    for pid in pids:
+        fields = Path(f'/proc/{pid}/stat').read_text().rsplit(')', 1)[1].split()
+        ticks += int(fields[11]) + int(fields[12])
+    return ticks / os.sysconf('SC_CLK_TCK')
 
 
 def _cell_builds_markdown(c: dict) -> list[str]:
     out = ['### The demo cell\'s builds', '']
     if c.get('skipped'):
         return out + [f'Skipped: {c["skipped"]}.', '']
+    processes = c.get('solver_processes', 1)
     out += [f'Every cost model that `make demo` builds for cell `{c["cell"]}`, one after '
-            'another in the benchmark\'s process, each by `build_cost_model(problem, '
-            'LocalSolver())` with default options (collision clearance on): the computation '
-            'of one BuildCostModel goal on an otherwise idle machine, without its transport '
-            'to the workers. (In the '
-            'demo, two builds run at once on this 2-core machine, and a task\'s energy-loss '
-            'and shared-bus builds share their minimum-time and per-joint T1 solves.)', '']
+            'another, each as `energy-planner cost-model` builds it: `build_cost_model('
+            'problem, LocalSolver(pool=SolverPool(n)))` with default options (collision '
+            f'clearance on) on n = {processes} solver processes, which solve the two starts '
+            'of a sample at once: the computation of one BuildCostModel goal on an '
+            'otherwise idle machine, without its transport to the workers. CPU: of the '
+            'solver processes. (In the demo, two builds run at once on this 2-core machine, '
+            'each worker has one solver process, and a task\'s energy-loss and shared-bus '
+            'builds share their minimum-time and per-joint T1 solves.)', '']
     rows = [(b['objective'], b['task'], f'{b["wall_s"]:.1f}', f'{b["cpu_s"]:.1f}',
+             f'{b["in_process_wall_s"]:.1f}' if b['ok'] else '—',
+             ('yes' if b['same_in_process'] else 'no') if b['ok'] else '—',
              b['solves'], _pct(b['fit_error_samples']) if b['ok'] else b['error'],
              f'{b["t_min_s"]:.3f} – {b["t_max_s"]:.3f}' if b['ok'] else '—')
             for b in c['builds']]
-    out += [common.table(('objective', 'task', 'wall [s]', 'CPU [s]', 'solves',
-                          'form error at samples', 'T1 – T4 [s]'), rows), '']
+    out += ['Beside each, the same build in the benchmark\'s process (`LocalSolver()`, one '
+            'start after the other), and whether its model is the same to the bit.', '',
+            common.table(('objective', 'task', 'wall [s]', 'CPU [s]', 'in process [s]',
+                          'same model', 'solves', 'form error at samples', 'T1 – T4 [s]'),
+                         rows), '']
     return out
 
 

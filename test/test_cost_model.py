@@ -19,6 +19,7 @@ from energy_planner.trajectory.objective import Objective
 from energy_planner.trajectory.optimizer import plan
 from energy_planner.trajectory.problem import Duration, SolverOptions, TrajectoryProblem, Waypoint
 from energy_planner.trajectory.sensitivity import duration_slope
+from energy_planner.trajectory.solver_process import SolverPool
 
 A = np.array([0.0, -1.8, 1.6, -1.4, -1.57, 0.0])
 B = np.array([1.4, -1.1, 0.9, -1.3, -1.57, 0.8])
@@ -319,6 +320,15 @@ def test_local_build_on_a_real_task(ur10):
     times = [s.time_s for s in model.samples]
     np.testing.assert_allclose(model(times), costs, rtol=1e-12)
     assert model.max_relative_error < 0.1
+    # On two solver processes (a sample's starts at once) the build is the same.
+    pool = SolverPool(2)
+    try:
+        there = build_cost_model(problem, LocalSolver(pool=pool))
+    finally:
+        pool.close()
+    np.testing.assert_array_equal([dataclasses.astuple(s) for s in there.samples],
+                                  [dataclasses.astuple(s) for s in model.samples])
+    np.testing.assert_array_equal(there.coefficients, model.coefficients)
 
 
 def test_cli_builds_sweeps_and_caches(tmp_path):

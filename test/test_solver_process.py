@@ -1,5 +1,6 @@
 """SolverPool: plans in child processes answer like optimizer.plan, and within a bound of
 their budget or their cancel even when one solver iteration takes longer."""
+import dataclasses
 import os
 import signal
 import threading
@@ -120,6 +121,48 @@ def test_what_plan_raises_is_raised_in_the_caller(pool, ur10):
     with pytest.raises(ValueError, match='decision variables'):
         pool.plan(small(ur10), initial=np.zeros(3))
     assert pool.plan(small(ur10)).success
+
+
+@pytest.fixture(scope='module')
+def pair():
+    pool = SolverPool(2)
+    yield pool
+    pool.close()
+
+
+def starts_of(problem, neighbour_duration_s):
+    """A warm start from the plan at a neighbouring duration, the default guess, and the
+    warm start thrown far off (a start that finds a dearer optimum, or none)."""
+    neighbour = plan(dataclasses.replace(problem, duration=Duration.given(neighbour_duration_s)))
+    warm = problem.layout.warm_start(neighbour.trajectory.reduced, neighbour.trajectory.durations)
+    wild = warm + np.random.default_rng(3).normal(0.0, 1.0, warm.size)
+    return [warm, None, wild]
+
+
+@pytest.mark.parametrize('refine_to, starts', [(0, 1), (6, 1), (0, 4)],
+                         ids=['one rung', 'refined', 'perturbed starts beyond the list'])
+def test_starts_at_once_give_the_plan_in_process(pair, ur10, refine_to, starts):
+    """Solved each on a process of its own (but for perturbed starts beyond the list,
+    which follow the first on one), the starts give the plan in process to the bit."""
+    problem = small(ur10)
+    problem = dataclasses.replace(problem, duration=Duration.given(2.5), options=dataclasses.replace(
+        problem.options, max_interior_control_points=refine_to, starts=starts))
+    initial = starts_of(problem, 2.0)
+    here, there = plan(problem, initial=initial), pair.plan(problem, initial=initial)
+    assert here.success and there.status is here.status
+    assert there.cost == here.cost
+    assert np.array_equal(there.decision, here.decision)
+    assert there.iterations == here.iterations
+    assert there.trajectory.spline.n_interior == here.trajectory.spline.n_interior
+
+
+def test_starts_at_once_report_the_evaluations_of_all(pair, ur10):
+    problem = dataclasses.replace(small(ur10), duration=Duration.given(2.5))
+    seen = []
+    result = pair.plan(problem, initial=starts_of(problem, 2.0), feedback=seen.append)
+    iterations = [p.iteration for p in seen]
+    assert iterations == sorted(iterations)
+    assert result.success and iterations[-1] <= result.iterations
 
 
 def test_the_core_errors_survive_the_process_boundary():

@@ -5,10 +5,13 @@ optimizations, up to three between them and a fit, thesis 4.3.3;
 ``scheduling.build.build_cost_model``) in this process, prints the fitted form and its
 range, and with ``--sweep N`` optimizes directly at N times over [T1, T4] to compare.
 ``--cache`` takes the model from, and stores it in, a cost-model cache
-(``scheduling.cache``). Exit status 1 when a build's solve fails.
+(``scheduling.cache``). The build's solves run on a solver process per CPU
+(``trajectory.solver_process``: a sample's two starts at once). Exit status 1 when a
+build's solve fails.
 """
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import numpy as np
@@ -48,6 +51,7 @@ def run(args) -> int:
     from energy_planner.scheduling.cost_model import DEFAULT_VALUE_WEIGHT
     from energy_planner.scheduling.task import cache_key
     from energy_planner.trajectory.optimizer import plan
+    from energy_planner.trajectory.solver_process import SolverPool
 
     spec = problem_spec(args)
     options = solver_options(args)
@@ -61,8 +65,9 @@ def run(args) -> int:
         def progress(p):
             name = 'between' if p.stage == INTERMEDIATE_STAGE else f'T{p.stage} ='
             print(f'  {name} {p.execution_time_s:.4f} s: C* = {p.cost:.6g}', flush=True)
+        pool = SolverPool(len(os.sched_getaffinity(0)))
         try:
-            model = build_cost_model(problem, LocalSolver(), t_max_s=args.t_max,
+            model = build_cost_model(problem, LocalSolver(pool=pool), t_max_s=args.t_max,
                                      value_weight=args.weight if args.weight is not None
                                      else DEFAULT_VALUE_WEIGHT,
                                      intermediate_samples=DEFAULT_INTERMEDIATE_SAMPLES
@@ -71,6 +76,8 @@ def run(args) -> int:
         except SolveFailed as error:
             print(f'{spec.problem_id}: build failed: {error}')
             return EXIT_PLAN_FAILED
+        finally:
+            pool.close()
         if cache is not None:
             cache.put(key, model, {'task_id': spec.problem_id, 'robot_id': problem.robot.robot_id,
                                    'objective': problem.objective.value})

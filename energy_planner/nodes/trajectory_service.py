@@ -5,9 +5,9 @@ action (PlanTrajectory.action: feedback per iteration, cancelable). Requests run
 side on a pool of solver threads (one per CPU), each planning in a solver process of its
 own (``solver_process.SolverPool``: an answer comes within a bound of the request's
 budget, or of its cancel, however long one solver iteration takes), the others waiting;
-beyond
-``max_pending_requests`` (planned or waiting) they are refused with BUSY at once instead
-of piling up. A callback never raises: every failure becomes a response
+a request with a warm start solves it and the default guess at once, each on a process,
+where ``solver_processes`` is 2 or more, with the same answer as one after the other. Beyond ``max_pending_requests`` (planned or
+waiting) requests are refused with BUSY at once instead of piling up. A callback never raises: every failure becomes a response
 with success = false, an error code and a message naming the field.
 
 Serves ``plan_base_placement`` (PlanBasePlacement.srv): the base pose that minimizes the

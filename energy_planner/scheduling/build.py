@@ -252,10 +252,13 @@ def _long_times(problem, solver, t2: Solve, t_max_s, long_time_factor) -> tuple[
 
 
 class LocalSolver:
-    """Solves in this process with ``optimizer.plan``."""
+    """Solves with ``optimizer.plan``: in this process, or on the processes of ``pool``
+    (a ``trajectory.solver_process.SolverPool``), which solves a sample's two starts at
+    once and gives the same samples."""
 
-    def __init__(self, time_budget_s: float | None = None):
+    def __init__(self, time_budget_s: float | None = None, pool=None):
         self.time_budget_s = time_budget_s
+        self.pool = pool
 
     def _options(self, problem):
         if self.time_budget_s is None:
@@ -265,7 +268,7 @@ class LocalSolver:
 
     def _solve(self, problem, what, initial=None) -> Solve:
         problem = self._options(problem)
-        result = plan(problem, initial=initial)
+        result = (plan if self.pool is None else self.pool.plan)(problem, initial=initial)
         if not result.success:
             raise SolveFailed(f'{what}: {result.status.value}: {result.message}')
         slope = float('nan')

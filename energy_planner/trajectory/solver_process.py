@@ -15,6 +15,15 @@ of the optimizer, through the same independent checks as any plan
 in time is exactly ``optimizer.plan``'s result. A child that dies (a crash in a native
 library) raises ``SolverProcessDied`` in the caller and takes only its own process down.
 
+A plan from several given starts (``initial`` a list, as a cost-model build's warm start
+and default guess) is the cheapest of the plans from each start alone, which
+``optimizer.plan`` solves one after the other; a pool of more than one process solves
+them at once, each on a process of its own, and refines the cheapest along the ladder
+(``resolution``), so that the answer is that of ``optimizer.plan`` (the same plan, to
+the last bit, however many processes and however busy the machine), in the time of the
+slowest start where the processes have a core each (a demo cell build's samples: 21.2 →
+13.6 s of the slowest starts' CPU time). Each start has the whole budget.
+
 Children come from a forkserver that has imported the optimizer once (a fork of it costs
 milliseconds; a fork of the multi-threaded ROS process would not be safe), and receive
 each problem pickled (a UR10 problem is about 20 kB).
@@ -28,11 +37,13 @@ import queue
 import signal
 import threading
 import time
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from typing import Callable
 
 import numpy as np
 
+from energy_planner.trajectory import resolution
 from energy_planner.trajectory.optimizer import Progress, plan, result_at
 from energy_planner.trajectory.problem import TrajectoryProblem
 from energy_planner.trajectory.result import PlanResult, Status
@@ -182,12 +193,20 @@ class SolverPool:
     def __init__(self, size: int):
         if size < 1:
             raise ValueError('a solver pool needs at least one process')
+        self.size = size
         self._idle: queue.Queue[SolverProcess | None] = queue.Queue()
         self._all: list[SolverProcess] = []
         self._lock = threading.Lock()
         self._closed = False
         for _ in range(size):
             self._add()
+
+    @property
+    def pids(self) -> list[int]:
+        """The process ids of the pool's solver processes (to watch them, as a benchmark
+        does their CPU time)."""
+        with self._lock:
+            return [process.pid for process in self._all]
 
     def _add(self) -> None:
         process = SolverProcess()
@@ -208,7 +227,28 @@ class SolverPool:
              feedback: Callable[[Progress], None] | None = None,
              cancel: Callable[[], bool] | None = None) -> PlanResult:
         """``optimizer.plan``, answered within ``hard_stop_s`` of the budget (or
-        CANCEL_GRACE_S of a cancel) plus the time to pass the result back."""
+        CANCEL_GRACE_S of a cancel) plus the time to pass the result back; several given
+        starts at once where the pool has more than one process (module docstring)."""
+        if self.size > 1 and _separate_starts(problem, initial):
+            return self._plan_starts(problem, initial, feedback, cancel)
+        return self._plan_one(problem, initial, feedback, cancel)
+
+    def _plan_starts(self, problem, initial, feedback, cancel) -> PlanResult:
+        """The plan from the starts ``initial`` of ``optimizer.plan`` (each alone, at
+        once, the cheapest kept), refined along the ladder of ``problem``."""
+        started = time.monotonic()
+        relay = _Relay(feedback, len(initial))
+        with ThreadPoolExecutor(len(initial), thread_name_prefix='plan-start') as threads:
+            futures = [threads.submit(self._plan_one, _unrefined(problem, starts=1), [x],
+                                      relay.of(i) if feedback else None, cancel)
+                       for i, x in enumerate(initial)]
+            results = [future.result() for future in futures]
+        return resolution.refined(
+            problem, _cheapest(results),
+            lambda rung, x: self._plan_one(_unrefined(rung), x, feedback, cancel), started)
+
+    def _plan_one(self, problem, initial, feedback, cancel) -> PlanResult:
+        """``optimizer.plan`` on one process of the pool."""
         process = self._idle.get()
         if process is None:
             self._idle.put(None)            # for the next waiting thread
@@ -254,3 +294,43 @@ class SolverPool:
                 process.stop()
             self._all.clear()
         self._idle.put(None)
+
+
+def _separate_starts(problem: TrajectoryProblem, initial) -> bool:
+    """Whether ``initial`` is several starts that ``optimizer.plan`` solves apart from each
+    other: a list of them, without further perturbed starts of the first
+    (``options.starts`` beyond the list)."""
+    return isinstance(initial, list) and len(initial) > 1 and \
+        problem.options.starts <= len(initial)
+
+
+def _unrefined(problem: TrajectoryProblem, **options) -> TrajectoryProblem:
+    """``problem`` without the ladder of refinement, and with ``options``."""
+    return dataclasses.replace(problem, options=dataclasses.replace(
+        problem.options, max_interior_control_points=0, **options))
+
+
+def _cheapest(results: list[PlanResult]) -> PlanResult:
+    """What ``optimizer.plan`` keeps of the plans of its starts: the cheapest successful
+    one (the first of equals), else the last; with the evaluations of all."""
+    succeeded = [r for r in results if r.success]
+    best = min(succeeded, key=lambda r: r.cost) if succeeded else results[-1]
+    return dataclasses.replace(best, iterations=sum(r.iterations for r in results))
+
+
+class _Relay:
+    """The progress of starts solved at once as one plan reports it: the evaluations of
+    all starts so far, the rest of the start that reported."""
+
+    def __init__(self, feedback: Callable[[Progress], None], n_starts: int):
+        self._feedback = feedback
+        self._iterations = [0] * n_starts
+        self._lock = threading.Lock()
+
+    def of(self, start: int) -> Callable[[Progress], None]:
+        def relayed(progress: Progress) -> None:
+            with self._lock:
+                self._iterations[start] = progress.iteration
+                self._feedback(dataclasses.replace(progress,
+                                                   iteration=sum(self._iterations)))
+        return relayed
