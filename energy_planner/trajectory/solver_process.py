@@ -21,8 +21,8 @@ and default guess) is the cheapest of the plans from each start alone, which
 them at once, each on a process of its own, and refines the cheapest along the ladder
 (``resolution``), so that the answer is that of ``optimizer.plan`` (the same plan, to
 the last bit, however many processes and however busy the machine), in the time of the
-slowest start where the processes have a core each (a demo cell build's samples: 21.2 →
-13.6 s of the slowest starts' CPU time). Each start has the whole budget.
+slowest start where the processes have a core each (docs/BENCHMARKS.md, "The demo
+cell's builds"). Each start has the whole budget.
 
 Children come from a forkserver that has imported the optimizer once (a fork of it costs
 milliseconds; a fork of the multi-threaded ROS process would not be safe), and receive
