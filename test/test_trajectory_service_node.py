@@ -149,3 +149,33 @@ def test_cancel_stops_the_solve_and_the_node_stays_healthy(session):
     assert plan(session, problem()).success
 
 
+
+
+def test_a_warm_started_request_on_two_solver_processes_is_the_plan_in_process():
+    """With a warm start the node solves it and the default guess at once, each on one of
+    its two solver processes; the answer is optimizer.plan's from both in turn."""
+    from energy_planner.nodes import conversions
+    from energy_planner.trajectory.optimizer import plan as plan_here
+
+    def make(context):
+        return TrajectoryServiceNode(
+            context=context, parameter_overrides=[Parameter('solver_processes', value=2),
+                                                  Parameter('sample_period_s', value=0.02)])
+    with ros_session(make) as (executor, client_node, (node,)):
+        service = client_node.create_client(PlanTrajectory, 'plan_trajectory')
+        neighbour = call(executor, service, PlanTrajectory.Request(problem=problem()))
+        assert neighbour.success, neighbour.message
+        msg = problem(duration_s=2.5)
+        msg.options.skip_baseline = True
+        msg.options.warm_start_interior_control_points = neighbour.plan.interior_control_points
+        msg.options.warm_start_spline_coordinates = neighbour.plan.spline_coordinates
+        msg.options.warm_start_sector_durations_s = neighbour.plan.sector_durations_s
+        response = call(executor, service, PlanTrajectory.Request(problem=msg))
+        request = conversions.plan_request_from_msg(msg, node.robots, node.defaults)
+    assert len(request.initial) == 2
+    here = plan_here(request.problem, initial=request.initial)
+    assert response.success, response.message
+    assert response.plan.cost == here.cost
+    assert response.plan.iterations == here.iterations
+    np.testing.assert_array_equal(response.plan.spline_coordinates,
+                                  np.concatenate([z.ravel() for z in here.trajectory.reduced]))
