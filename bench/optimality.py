@@ -54,7 +54,7 @@ def _record(problem_id: str, spec, placement: str, k: int, best: float,
         result = plan(problem)
         times.append(time.perf_counter() - started)
     return {'problem': problem_id, 'placement': placement, 'k': k, 'refine_to': refine_to,
-            'starts': starts,
+            'starts': starts, 'start_won': result.start,
             'reached_k': result.trajectory.spline.n_interior if result.trajectory else None,
             'status': result.status.value, 'termination': result.termination,
             'cost': result.cost, 'best_known': best, 'ratio': result.cost / best,
@@ -110,7 +110,9 @@ def markdown(data: dict) -> str:
            f'reached (≤ top)", the refinement (`max_interior_control_points` = top, '
            f'`trajectory/resolution.py`), and `starts` (`trajectory/starts.py`: with free '
            f'durations the held guess, then the guess stretched in each free sector; '
-           f'else random perturbations). Cost: the referee\'s. '
+           f'else random perturbations; *start that won*: `PlanResult.start`, the start '
+           f'of the cheapest plan, a refined plan\'s that of its first rung). Cost: the '
+           f'referee\'s. '
            f'Solve time: median of {data["repeats"]} plans. Without a best known optimum '
            f'in the file: {", ".join(data["without_optimum"]) or "none"}.', '',
            '### Knot placement', '']
@@ -127,11 +129,13 @@ def markdown(data: dict) -> str:
 def _table(records: list[dict], best_name: str) -> str:
     rows = [(r['problem'], r['placement'],
              f'{r["k"]} → {r["reached_k"]} (≤ {r["refine_to"]})' if r['refine_to'] else r['k'],
-             r['starts'], r['status'], r['termination'], common.fmt(r['cost'], 6),
+             r['starts'], r.get('start_won', ''), r['status'], r['termination'],
+             common.fmt(r['cost'], 6),
              common.fmt(r['best_known'], 6), f'{r["ratio"]:.3f}', f'{r["duration_s"]:.3f}',
              common.ms(r['solve_time_s']['median'])) for r in records]
-    return common.table(('problem', 'knots', 'k', 'starts', 'status', 'termination', 'cost',
-                         best_name, 'ratio', 'T [s]', 'solve [ms]'), rows)
+    return common.table(('problem', 'knots', 'k', 'starts', 'start that won', 'status',
+                         'termination', 'cost', best_name, 'ratio', 'T [s]', 'solve [ms]'),
+                        rows)
 
 
 def _progress(record: dict) -> None:

@@ -27,7 +27,7 @@ PROBLEM = 'P1-effort-fixed'
 FAST = ['--control-points', '3', '--quadrature-points', '12']
 OPTIONS = SolverOptions(interior_control_points=3, quadrature_points=12)
 JSON_KEYS = {'id', 'success', 'message', 'objective', 'cost', 'duration', 'solve_time_s',
-             'iterations', 'waypoint_times', 'limits', 'baseline',
+             'iterations', 'start', 'waypoint_times', 'limits', 'baseline',
              't', 'q', 'qd', 'qdd', 'tau'}
 LIMIT_KEYS = {'torque', 'velocity', 'acceleration', 'position'}
 
@@ -162,6 +162,7 @@ def test_json_figures_equal_the_core_result(planned, reference):
     _, result, comparison = reference
     assert document['cost'] == pytest.approx(result.cost, rel=1e-9)
     assert document['iterations'] == result.iterations
+    assert document['start'] == result.start == 'default guess'
     assert document['limits'] == pytest.approx(dataclasses.asdict(result.limits), rel=1e-9)
     for name, value in dataclasses.asdict(comparison).items():
         assert document['baseline'][name] == (pytest.approx(value, rel=1e-9)

@@ -154,6 +154,7 @@ def test_starts_at_once_give_the_plan_in_process(pair, ur10, refine_to, starts):
     assert np.array_equal(there.decision, here.decision)
     assert there.iterations == here.iterations
     assert there.trajectory.spline.n_interior == here.trajectory.spline.n_interior
+    assert there.start == here.start != ''
 
 
 def test_starts_at_once_report_the_evaluations_of_all(pair, ur10):

@@ -110,3 +110,26 @@ def test_more_starts_keep_the_cheapest_plan(ur10):
     assert one.success and three.success
     assert three.cost < one.cost * (1 - 0.01)
     assert three.iterations > one.iterations
+    # The plan says which start it came from: one of the stretched guesses.
+    assert one.start == starts.HELD_GUESS
+    assert three.start in (starts.stretched_name(0), starts.stretched_name(1))
+
+
+def test_a_plan_names_the_start_that_won(ur10):
+    """Without free durations the default guess; of given starts the cheapest, by its
+    index; a refined plan the start of its first rung."""
+    fixed = TrajectoryProblem(ur10, (Waypoint(A), Waypoint(B)), Objective.EFFORT,
+                              Duration.given(2.0))
+    first = plan(fixed)
+    assert first.start == starts.DEFAULT_GUESS
+    longer = dataclasses.replace(fixed, duration=Duration.given(2.4))
+    warm = longer.layout.warm_start(first.trajectory.reduced, first.trajectory.durations)
+    both = plan(longer, initial=[None, warm])
+    alone = [plan(longer, initial=[x]) for x in (None, warm)]
+    cheaper = int(alone[1].cost < alone[0].cost)
+    assert both.start == (starts.DEFAULT_GUESS, starts.given_name(1))[cheaper]
+    assert both.cost == alone[cheaper].cost
+    refined = plan(dataclasses.replace(longer, options=dataclasses.replace(
+        longer.options, max_interior_control_points=8)), initial=[None, warm])
+    assert refined.trajectory.spline.n_interior > longer.options.interior_control_points
+    assert refined.start == both.start

@@ -177,5 +177,6 @@ def test_a_warm_started_request_on_two_solver_processes_is_the_plan_in_process()
     assert response.success, response.message
     assert response.plan.cost == here.cost
     assert response.plan.iterations == here.iterations
+    assert response.plan.start == here.start != ''
     np.testing.assert_array_equal(response.plan.spline_coordinates,
                                   np.concatenate([z.ravel() for z in here.trajectory.reduced]))

@@ -26,6 +26,7 @@ JSON format (``--json FILE``), one object, stable for scripts::
       "duration":       float | null,   total duration [s]
       "solve_time_s":   float,          wall-clock time of the plan [s]
       "iterations":     int,            objective evaluations
+      "start":          str,            the start the plan came from (PlanResult.start)
       "waypoint_times": [float, ...],   passing time of each waypoint [s], shape (W,)
       "limits":         {"torque", "velocity", "acceleration", "position"} | null,
                                         the largest |value| / limit of each kind over the
@@ -181,6 +182,7 @@ def result_document(problem_id: str, result, comparison, samples, tau) -> dict:
         'duration': json_number(result.duration),
         'solve_time_s': float(result.solve_time_s),
         'iterations': int(result.iterations),
+        'start': result.start,
         'waypoint_times': [] if trajectory is None else trajectory.waypoint_times.tolist(),
         'limits': limits,
         'baseline': baseline,
@@ -217,6 +219,8 @@ def report(problem_id: str, result, comparison) -> str:
                      f'and joint, {spline.placement} knots')
     lines.append(f'solve time     {result.solve_time_s:.3f} s, {result.iterations} iterations')
     lines.append(f'termination    {result.termination}')
+    if result.start:
+        lines.append(f'start          {result.start}')
     if result.limits is not None:
         lim = result.limits
         lines.append(f'limit ratios   torque {lim.torque:.3f}, velocity {lim.velocity:.3f}, '

@@ -448,6 +448,7 @@ def plan_to_msg(result: PlanResult, sample_period_s: float,
     msg.solve_time_s = float(result.solve_time_s)
     msg.iterations = int(result.iterations)
     msg.termination = result.termination
+    msg.start = result.start
     msg.cost = float(result.cost)
     msg.duration_s = float(result.duration)
     if result.trajectory is not None:

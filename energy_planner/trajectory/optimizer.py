@@ -1174,9 +1174,11 @@ def _plan(problem: TrajectoryProblem, *, initial=None,
     deadline = started + problem.options.time_budget_s
     counter = [0]
 
+    won = ''                     # the name of the start the result comes from
+
     def finish(status, message, x, termination, checked=None):
         return _result(problem, status, message, x, termination, checked,
-                       time.monotonic() - started, counter[0])
+                       time.monotonic() - started, counter[0], won)
 
     try:
         optimizer = TrajectoryOptimizer(problem)
@@ -1185,14 +1187,16 @@ def _plan(problem: TrajectoryProblem, *, initial=None,
     cold = initial is None
     guesses = set()
     if initial is None:
-        initials = _held_durations_starts(problem, deadline, feedback, cancel, counter)
-        cold = not initials
-        if cold:
-            initials = [problem.layout.initial_guess()]
+        held = _held_durations_starts(problem, deadline, feedback, cancel, counter)
+        cold = not held
+        names, initials = zip(*held) if held else ((starts.DEFAULT_GUESS,),
+                                                   (problem.layout.initial_guess(),))
     elif isinstance(initial, np.ndarray) and initial.ndim == 1:
-        initials = [initial]
+        names, initials = (starts.given_name(0),), (initial,)
     else:
         guesses = {i for i, x in enumerate(initial) if x is None}
+        names = [starts.DEFAULT_GUESS if x is None else starts.given_name(i)
+                 for i, x in enumerate(initial)]
         initials = [problem.layout.initial_guess() if x is None else
                     np.asarray(x, dtype=float) for x in initial]
     for x in initials:
@@ -1206,6 +1210,8 @@ def _plan(problem: TrajectoryProblem, *, initial=None,
             break
         x_start = initials[start] if start < len(initials) else \
             starts.perturbed(problem.layout, initials[0], start)
+        name = names[start] if start < len(initials) else \
+            starts.perturbed_name(names[0], start)
         given = not cold and start < len(initials) and start not in guesses
         last = _solve_with_refinement(optimizer, optimizer.within_hull(x_start) if given
                                       else x_start, deadline, feedback, cancel, counter,
@@ -1218,10 +1224,12 @@ def _plan(problem: TrajectoryProblem, *, initial=None,
                 checked = start_point[1]
         if checked is not None and _acceptable(problem, checked) and \
                 (best is None or checked[1] < best[1][1]):
-            best = last
+            best, won = last, name
         if termination == 'canceled':
             break
     x, checked, termination = best or last
+    if best is None and checked is not None:
+        won = name
 
     if checked is None:
         if termination == 'canceled':
@@ -1247,8 +1255,9 @@ def _plan(problem: TrajectoryProblem, *, initial=None,
 
 
 def _held_durations_starts(problem: TrajectoryProblem, deadline: float, feedback, cancel,
-                           counter) -> list[np.ndarray]:
-    """The first starts of a problem with free durations (``starts``): x of the solves of
+                           counter) -> list[tuple[str, np.ndarray]]:
+    """The first starts of a problem with free durations (``starts``), each (its name for
+    ``PlanResult.start``, x): x of the solves of
     the same problem with the durations held of the initial guess and, for the next
     ``options.starts`` − 1 (at most one per free sector), of the guess stretched in one
     sector; none where no duration is free. Each is a start only: solved to
@@ -1262,10 +1271,11 @@ def _held_durations_starts(problem: TrajectoryProblem, deadline: float, feedback
     if not free:
         return []
     guess = layout.initial_guess()
-    guesses = [guess] + [starts.stretched(layout, guess, s)
-                         for s in free[:max(problem.options.starts - 1, 0)]]
+    guesses = [(starts.HELD_GUESS, guess)] + [
+        (starts.stretched_name(s), starts.stretched(layout, guess, s))
+        for s in free[:max(problem.options.starts - 1, 0)]]
     out = []
-    for x in guesses:
+    for label, x in guesses:
         held = starts.held_durations(problem, x)
         if held is None or time.monotonic() >= deadline:
             break
@@ -1287,7 +1297,7 @@ def _held_durations_starts(problem: TrajectoryProblem, deadline: float, feedback
         if termination == 'canceled':
             break
         if x_held is not None:
-            out.append(mapped(x_held))
+            out.append((label, mapped(x_held)))
     return out
 
 
@@ -1335,9 +1345,9 @@ def _verdict(problem: TrajectoryProblem, checked, termination: str) -> tuple[Sta
 
 
 def _result(problem, status, message, x, termination, checked, solve_time_s,
-            iterations) -> PlanResult:
+            iterations, start='') -> PlanResult:
     """A PlanResult; ``checked``: (trajectory, cost, limits, boundary error, clearance) of
-    x, or None."""
+    x, or None; ``start``: the name of the start x came from."""
     trajectory, cost, limits, boundary, clearance = None, float('nan'), None, float('nan'), None
     if checked is not None:
         trajectory, cost, limits, boundary, clearance = checked
@@ -1347,7 +1357,7 @@ def _result(problem, status, message, x, termination, checked, solve_time_s,
                       objective=problem.objective, solve_time_s=solve_time_s,
                       iterations=iterations, termination=termination, limits=limits,
                       boundary_error=boundary, robot=problem.robot, decision=x,
-                      clearance=clearance,
+                      clearance=clearance, start=start,
                       collision_margin_m=problem.options.collision_margin_m
                       if problem.checks_collisions else None)
 

@@ -65,7 +65,8 @@ def refined(problem: TrajectoryProblem, first: PlanResult,
 
     Returns:
         The cheapest successful plan of the rungs solved (``first`` where it did not
-        succeed or the ladder has one rung), with the evaluations and solve time of all.
+        succeed or the ladder has one rung), with the evaluations and solve time of all
+        and the start of ``first``.
     """
     options = problem.options
     best, iterations = first, first.iterations
@@ -87,5 +88,5 @@ def refined(problem: TrajectoryProblem, first: PlanResult,
                 best = result
             if improvement < options.refinement_tolerance:
                 break
-    return dataclasses.replace(best, iterations=iterations,
+    return dataclasses.replace(best, iterations=iterations, start=first.start,
                                solve_time_s=time.monotonic() - started)

@@ -87,6 +87,10 @@ class PlanResult:
         clearance: The smallest distance of a checked pair by the independent clearance
             check (``optimizer.check_clearance``), where collisions are checked, else None.
         collision_margin_m: The margin the plan keeps, or None (collisions not checked).
+        start: The start the plan came from (``trajectory.starts``' names: the default
+            guess, with its durations held or one sector stretched; ``initial[i]``, the
+            i-th start given; a perturbed copy of the first), the basin a refined plan
+            was found in; '' where there is no trajectory or it is not known.
     """
 
     status: Status
@@ -103,6 +107,7 @@ class PlanResult:
     decision: np.ndarray | None = None
     clearance: Clearance | None = None
     collision_margin_m: float | None = None
+    start: str = ''
 
     @property
     def success(self) -> bool:

@@ -43,7 +43,7 @@ from typing import Callable
 
 import numpy as np
 
-from energy_planner.trajectory import resolution
+from energy_planner.trajectory import resolution, starts
 from energy_planner.trajectory.optimizer import Progress, plan, result_at
 from energy_planner.trajectory.problem import TrajectoryProblem
 from energy_planner.trajectory.result import PlanResult, Status
@@ -242,7 +242,7 @@ class SolverPool:
             futures = [threads.submit(self._plan_one, _unrefined(problem, starts=1), [x],
                                       relay.of(i) if feedback else None, cancel)
                        for i, x in enumerate(initial)]
-            results = [future.result() for future in futures]
+            results = [_named(future.result(), i) for i, future in enumerate(futures)]
         return resolution.refined(
             problem, _cheapest(results),
             lambda rung, x: self._plan_one(_unrefined(rung), x, feedback, cancel), started)
@@ -308,6 +308,13 @@ def _unrefined(problem: TrajectoryProblem, **options) -> TrajectoryProblem:
     """``problem`` without the ladder of refinement, and with ``options``."""
     return dataclasses.replace(problem, options=dataclasses.replace(
         problem.options, max_interior_control_points=0, **options))
+
+
+def _named(result: PlanResult, index: int) -> PlanResult:
+    """The plan of start ``initial[index]``, planned alone as ``initial[0]``, named so."""
+    if result.start != starts.given_name(0):
+        return result
+    return dataclasses.replace(result, start=starts.given_name(index))
 
 
 def _cheapest(results: list[PlanResult]) -> PlanResult:

@@ -27,6 +27,23 @@ from energy_planner.trajectory.problem import DecisionLayout, Duration, Trajecto
 
 # Standard deviation of the displacement of interior control points in perturbed starts.
 START_SPREAD_RAD = 0.5
+# The names of the starts, which ``PlanResult.start`` reports.
+DEFAULT_GUESS = 'default guess'
+HELD_GUESS = 'default guess, durations held'
+
+
+def given_name(index: int) -> str:
+    """The name of ``plan``'s start ``initial[index]``."""
+    return f'initial[{index}]'
+
+
+def stretched_name(sector: int) -> str:
+    return f'default guess, sector {sector} stretched, durations held'
+
+
+def perturbed_name(first: str, index: int) -> str:
+    """The name of start ``index``, a perturbed copy of the start named ``first``."""
+    return f'{first}, perturbed ({index})'
 
 
 def held_durations(problem: TrajectoryProblem, x: np.ndarray) -> TrajectoryProblem | None:

@@ -11,6 +11,7 @@ float64[] waypoint_times_s         # passing time of each waypoint
 float64 solve_time_s
 uint32 iterations                  # objective evaluations
 string termination                 # why the solver stopped
+string start                       # the initial guess the plan came from
 ConstraintReport constraints
 BaselineReport baseline
 
