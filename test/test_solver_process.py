@@ -166,6 +166,52 @@ def test_starts_at_once_report_the_evaluations_of_all(pair, ur10):
     assert result.success and iterations[-1] <= result.iterations
 
 
+def test_starts_at_once_share_the_plan_s_budget(pair, ur10):
+    """With one of the two processes busy, the plan's second start finds none free
+    before the budget is spent and is not tried: the plan answers within a bound of its
+    budget (in turn, the second start would have had a whole budget of its own after
+    the first)."""
+    stop = threading.Event()
+    busy = threading.Thread(target=pair.plan, args=(slow(ur10, 30.0),),
+                            kwargs={'cancel': stop.is_set})
+    busy.start()
+    try:
+        while pair._idle.qsize() > 1:              # the busy plan holds a process
+            time.sleep(0.01)
+        budget = 2.0
+        started = time.monotonic()
+        result = pair.plan(slow(ur10, budget), initial=[None, None])
+        elapsed = time.monotonic() - started
+    finally:
+        stop.set()
+        busy.join()
+    assert elapsed <= hard_stop_s(budget) + SLACK_S
+    assert result.status in (Status.TIMEOUT, Status.SUCCESS)
+
+
+def test_a_cancel_ends_starts_waiting_for_a_process(pair, ur10):
+    """Both processes busy with other plans: the starts of a plan canceled while they
+    wait give up at once, and the plan ends CANCELED."""
+    stop, sent = threading.Event(), threading.Event()
+    busy = [threading.Thread(target=pair.plan, args=(slow(ur10, 30.0),),
+                             kwargs={'cancel': stop.is_set}) for _ in range(2)]
+    for thread in busy:
+        thread.start()
+    try:
+        while pair._idle.qsize() > 0:
+            time.sleep(0.01)
+        threading.Timer(0.5, sent.set).start()
+        started = time.monotonic()
+        result = pair.plan(slow(ur10, 60.0), initial=[None, None], cancel=sent.is_set)
+        elapsed = time.monotonic() - started
+    finally:
+        stop.set()
+        for thread in busy:
+            thread.join()
+    assert result.status is Status.CANCELED and result.trajectory is None
+    assert elapsed <= 0.5 + SLACK_S
+
+
 def test_the_core_errors_survive_the_process_boundary():
     import pickle
     error = pickle.loads(pickle.dumps(InvalidRequestError('waypoints[1].position', 'NaN')))

@@ -22,7 +22,9 @@ them at once, each on a process of its own, and refines the cheapest along the l
 (``resolution``), so that the answer is that of ``optimizer.plan`` (the same plan, to
 the last bit, however many processes and however busy the machine), in the time of the
 slowest start where the processes have a core each (docs/BENCHMARKS.md, "The demo
-cell's builds"). Each start has the whole budget.
+cell's builds"). The starts share the plan's budget as they do in sequence: it runs from
+the moment the first start is handed to a process, a later start has what is left, and
+one that finds no process free before it is spent is not tried.
 
 Children come from a forkserver that has imported the optimizer once (a fork of it costs
 milliseconds; a fork of the multi-threaded ROS process would not be safe), and receive
@@ -235,24 +237,39 @@ class SolverPool:
 
     def _plan_starts(self, problem, initial, feedback, cancel) -> PlanResult:
         """The plan from the starts ``initial`` of ``optimizer.plan`` (each alone, at
-        once, the cheapest kept), refined along the ladder of ``problem``."""
-        started = time.monotonic()
+        once, in the plan's budget, the cheapest kept), refined along the ladder of
+        ``problem``."""
+        budget = _SharedBudget(problem.options.time_budget_s)
         relay = _Relay(feedback, len(initial))
         with ThreadPoolExecutor(len(initial), thread_name_prefix='plan-start') as threads:
             futures = [threads.submit(self._plan_one, _unrefined(problem, starts=1), [x],
-                                      relay.of(i) if feedback else None, cancel)
+                                      relay.of(i) if feedback else None, cancel, budget)
                        for i, x in enumerate(initial)]
             results = [_named(future.result(), i) for i, future in enumerate(futures)]
+        tried = [r for r in results if r is not None]
+        if not tried:           # canceled before any start had a process
+            return _without_plan(problem, Status.CANCELED, 'canceled before the solve began',
+                                 'canceled', 0.0, 0)
         return resolution.refined(
-            problem, _cheapest(results),
-            lambda rung, x: self._plan_one(_unrefined(rung), x, feedback, cancel), started)
+            problem, _cheapest(tried),
+            lambda rung, x: self._plan_one(_unrefined(rung), x, feedback, cancel),
+            budget.started)
 
-    def _plan_one(self, problem, initial, feedback, cancel) -> PlanResult:
-        """``optimizer.plan`` on one process of the pool."""
-        process = self._idle.get()
+    def _plan_one(self, problem, initial, feedback, cancel,
+                  shared: '_SharedBudget | None' = None) -> PlanResult | None:
+        """``optimizer.plan`` on one process of the pool; with a ``shared`` budget, in
+        what is left of it, or None where it was spent (or the plan canceled) before a
+        process was free."""
+        process = self._take(shared, cancel)
         if process is None:
-            self._idle.put(None)            # for the next waiting thread
-            raise RuntimeError('the solver pool is closed')
+            return None
+        if shared is not None:
+            left = shared.left_s()
+            if left is None:
+                self._give_back(process)
+                return None
+            problem = dataclasses.replace(problem, options=dataclasses.replace(
+                problem.options, time_budget_s=left))
         started = time.monotonic()
         try:
             result = process.plan(problem, initial=initial, feedback=feedback, cancel=cancel)
@@ -280,11 +297,23 @@ class SolverPool:
                 f'no answer within {hard_stop_s(budget) - budget:.3g} s after the time budget '
                 f'of {budget:g} s (one solver iteration of this problem takes longer); the '
                 f'solve was ended without a feasible point')
-        return PlanResult(status=status, message=message, trajectory=None, cost=math.nan,
-                          objective=problem.objective, solve_time_s=elapsed,
-                          iterations=iterations,
-                          termination='stopped by the solver pool', limits=None,
-                          boundary_error=math.nan, robot=problem.robot)
+        return _without_plan(problem, status, message, 'stopped by the solver pool', elapsed,
+                             iterations)
+
+    def _take(self, shared: '_SharedBudget | None', cancel) -> SolverProcess | None:
+        """An idle process, waited for; None where the ``shared`` budget is spent, or the
+        plan canceled, first."""
+        while True:
+            try:
+                process = self._idle.get(timeout=None if shared is None else POLL_S)
+            except queue.Empty:
+                if shared.spent() or (cancel is not None and cancel()):
+                    return None
+                continue
+            if process is None:
+                self._idle.put(None)            # for the next waiting thread
+                raise RuntimeError('the solver pool is closed')
+            return process
 
     def close(self) -> None:
         """Stop every process; a plan running meanwhile raises."""
@@ -294,6 +323,15 @@ class SolverPool:
                 process.stop()
             self._all.clear()
         self._idle.put(None)
+
+
+def _without_plan(problem: TrajectoryProblem, status: Status, message: str, termination: str,
+                  elapsed_s: float, iterations: int) -> PlanResult:
+    """A result without a trajectory."""
+    return PlanResult(status=status, message=message, trajectory=None, cost=math.nan,
+                      objective=problem.objective, solve_time_s=elapsed_s,
+                      iterations=iterations, termination=termination, limits=None,
+                      boundary_error=math.nan, robot=problem.robot)
 
 
 def _separate_starts(problem: TrajectoryProblem, initial) -> bool:
@@ -310,9 +348,9 @@ def _unrefined(problem: TrajectoryProblem, **options) -> TrajectoryProblem:
         problem.options, max_interior_control_points=0, **options))
 
 
-def _named(result: PlanResult, index: int) -> PlanResult:
+def _named(result: PlanResult | None, index: int) -> PlanResult | None:
     """The plan of start ``initial[index]``, planned alone as ``initial[0]``, named so."""
-    if result.start != starts.given_name(0):
+    if result is None or result.start != starts.given_name(0):
         return result
     return dataclasses.replace(result, start=starts.given_name(index))
 
@@ -323,6 +361,30 @@ def _cheapest(results: list[PlanResult]) -> PlanResult:
     succeeded = [r for r in results if r.success]
     best = min(succeeded, key=lambda r: r.cost) if succeeded else results[-1]
     return dataclasses.replace(best, iterations=sum(r.iterations for r in results))
+
+
+class _SharedBudget:
+    """The budget of one plan whose starts run at once (module docstring)."""
+
+    def __init__(self, budget_s: float):
+        self.budget_s = budget_s
+        self.started: float | None = None     # when the first start was handed over
+        self._lock = threading.Lock()
+
+    def left_s(self) -> float | None:
+        """The budget of a start handed over now (the whole of it for the first); None
+        where it is spent."""
+        with self._lock:
+            now = time.monotonic()
+            if self.started is None:
+                self.started = now
+            left = self.started + self.budget_s - now
+            return left if left > 0.0 else None
+
+    def spent(self) -> bool:
+        with self._lock:
+            return self.started is not None and \
+                time.monotonic() >= self.started + self.budget_s
 
 
 class _Relay:
