@@ -142,8 +142,8 @@ def starts_of(problem, neighbour_duration_s):
 @pytest.mark.parametrize('refine_to, starts', [(0, 1), (6, 1), (0, 4)],
                          ids=['one rung', 'refined', 'perturbed starts beyond the list'])
 def test_starts_at_once_give_the_plan_in_process(pair, ur10, refine_to, starts):
-    """Solved each on a process of its own (but for perturbed starts beyond the list,
-    which follow the first on one), the starts give the plan in process to the bit."""
+    """Solved each on a process of its own, the starts give the plan in process to the
+    bit."""
     problem = small(ur10)
     problem = dataclasses.replace(problem, duration=Duration.given(2.5), options=dataclasses.replace(
         problem.options, max_interior_control_points=refine_to, starts=starts))
@@ -154,6 +154,19 @@ def test_starts_at_once_give_the_plan_in_process(pair, ur10, refine_to, starts):
     assert np.array_equal(there.decision, here.decision)
     assert there.iterations == here.iterations
     assert there.trajectory.spline.n_interior == here.trajectory.spline.n_interior
+    assert there.start == here.start != ''
+
+
+@pytest.mark.parametrize('duration', [Duration.given(2.5), Duration.free()],
+                         ids=['default guess and perturbed', 'held durations, in one process'])
+def test_the_options_starts_at_once_give_the_plan_in_process(pair, ur10, duration):
+    problem = small(ur10)
+    problem = dataclasses.replace(problem, duration=duration, options=dataclasses.replace(
+        problem.options, starts=3))
+    here, there = plan(problem), pair.plan(problem)
+    assert here.success and there.status is here.status
+    assert there.cost == here.cost and there.iterations == here.iterations
+    assert np.array_equal(there.decision, here.decision)
     assert there.start == here.start != ''
 
 

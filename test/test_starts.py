@@ -133,3 +133,26 @@ def test_a_plan_names_the_start_that_won(ur10):
         longer.options, max_interior_control_points=8)), initial=[None, warm])
     assert refined.trajectory.spline.n_interior > longer.options.interior_control_points
     assert refined.start == both.start
+
+
+def test_starts_are_independent_but_for_the_held_duration_starts(ur10):
+    """What a solver pool may plan apart: given starts with the perturbed ones after
+    them, the default guess with its perturbations; not the starts of free durations,
+    which are solves with the durations held."""
+    from energy_planner.trajectory.optimizer import independent_starts
+
+    def with_starts(problem, n):
+        return dataclasses.replace(problem, options=dataclasses.replace(problem.options,
+                                                                        starts=n))
+    given = with_starts(via_problem(ur10, duration=Duration.given(3.0)), 3)
+    free = with_starts(via_problem(ur10), 3)
+    fixed = with_starts(TrajectoryProblem(ur10, (Waypoint(A), Waypoint(B)), Objective.EFFORT,
+                                          Duration.given(2.0)), 3)
+    x = fixed.layout.initial_guess()
+    assert independent_starts(fixed) == 3
+    assert independent_starts(fixed, x) == 3
+    assert independent_starts(fixed, [x, None, x, None]) == 4
+    assert independent_starts(given) == 0          # the via time is free: held starts
+    assert independent_starts(free) == 0
+    assert independent_starts(free, [free.layout.initial_guess()]) == 3
+    assert independent_starts(with_starts(via_problem(ur10, Objective.TIME), 2)) == 2

@@ -5,8 +5,9 @@ action (PlanTrajectory.action: feedback per iteration, cancelable). Requests run
 side on a pool of solver threads (one per CPU), each planning in a solver process of its
 own (``solver_process.SolverPool``: an answer comes within a bound of the request's
 budget, or of its cancel, however long one solver iteration takes), the others waiting;
-a request with a warm start solves it and the default guess at once, each on a process,
-where ``solver_processes`` is 2 or more, with the same answer as one after the other. Beyond ``max_pending_requests`` (planned or
+where ``solver_processes`` is 2 or more, a request solves its starts at once, each on a
+process (a warm start and the default guess; ``SolverPool``), with the same answer as one
+after the other. Beyond ``max_pending_requests`` (planned or
 waiting) requests are refused with BUSY at once instead of piling up. A callback never raises: every failure becomes a response
 with success = false, an error code and a message naming the field.
 

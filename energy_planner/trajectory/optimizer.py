@@ -1116,7 +1116,7 @@ class _Infeasible(Exception):
 
 def plan(problem: TrajectoryProblem, *, initial=None,
          feedback: Callable[[Progress], None] | None = None,
-         cancel: Callable[[], bool] | None = None) -> PlanResult:
+         cancel: Callable[[], bool] | None = None, start: int | None = None) -> PlanResult:
     """Solve an energy-optimal point-to-point problem (``_plan``, whose arguments and
     result these are), refined where ``options.max_interior_control_points`` asks
     (``resolution.refined``; the refined rungs report no iterates to ``feedback``), with
@@ -1126,7 +1126,8 @@ def plan(problem: TrajectoryProblem, *, initial=None,
     every product; each solver process of the product has a core of its own."""
     with _THREADPOOLS.limit(limits=1, user_api='blas'):
         started = time.monotonic()
-        first = _plan(problem, initial=initial, feedback=feedback, cancel=cancel)
+        first = _plan(problem, initial=initial, feedback=feedback, cancel=cancel,
+                      start=start)
 
         def relayed(progress: Progress) -> None:     # another layout: no iterate
             feedback(dataclasses.replace(progress, x=None))
@@ -1140,9 +1141,22 @@ def plan(problem: TrajectoryProblem, *, initial=None,
 _THREADPOOLS = ThreadpoolController()
 
 
+def independent_starts(problem: TrajectoryProblem, initial=None) -> int:
+    """The number of starts ``plan(problem, initial=initial)`` tries where none depends on
+    another's solve, so that each can be planned alone (``start``); 0 where one does: the
+    held-duration starts of a problem with free durations (``starts.held_durations``) are
+    solves, and the starts after them perturb the first."""
+    if initial is None:
+        held = starts.held_durations(problem, problem.layout.initial_guess())
+        return problem.options.starts if held is None else 0
+    if isinstance(initial, np.ndarray):
+        return problem.options.starts
+    return max(problem.options.starts, len(initial))
+
+
 def _plan(problem: TrajectoryProblem, *, initial=None,
           feedback: Callable[[Progress], None] | None = None,
-          cancel: Callable[[], bool] | None = None) -> PlanResult:
+          cancel: Callable[[], bool] | None = None, start: int | None = None) -> PlanResult:
     """Solve an energy-optimal point-to-point problem.
 
     Args:
@@ -1164,6 +1178,9 @@ def _plan(problem: TrajectoryProblem, *, initial=None,
             samples) that keeps the margin.
         feedback: Called after every objective evaluation.
         cancel: Polled at every evaluation; returning True stops the solve.
+        start: Plan from this start alone (its index among those tried without it),
+            where ``independent_starts`` says none depends on another's solve; a solver
+            pool so plans each on a process of its own.
 
     Returns:
         A result whose status is SUCCESS only when the independent check on a dense grid
@@ -1205,14 +1222,15 @@ def _plan(problem: TrajectoryProblem, *, initial=None,
                              f'{problem.layout.size} decision variables')
 
     best, last = None, None
-    for start in range(max(problem.options.starts, len(initials))):
-        if start and time.monotonic() >= deadline:
+    tried = range(max(problem.options.starts, len(initials))) if start is None else [start]
+    for index in tried:
+        if index and start is None and time.monotonic() >= deadline:
             break
-        x_start = initials[start] if start < len(initials) else \
-            starts.perturbed(problem.layout, initials[0], start)
-        name = names[start] if start < len(initials) else \
-            starts.perturbed_name(names[0], start)
-        given = not cold and start < len(initials) and start not in guesses
+        x_start = initials[index] if index < len(initials) else \
+            starts.perturbed(problem.layout, initials[0], index)
+        name = names[index] if index < len(initials) else \
+            starts.perturbed_name(names[0], index)
+        given = not cold and index < len(initials) and index not in guesses
         last = _solve_with_refinement(optimizer, optimizer.within_hull(x_start) if given
                                       else x_start, deadline, feedback, cancel, counter,
                                       cold=not given)

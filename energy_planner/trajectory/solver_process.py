@@ -15,10 +15,12 @@ of the optimizer, through the same independent checks as any plan
 in time is exactly ``optimizer.plan``'s result. A child that dies (a crash in a native
 library) raises ``SolverProcessDied`` in the caller and takes only its own process down.
 
-A plan from several given starts (``initial`` a list, as a cost-model build's warm start
-and default guess) is the cheapest of the plans from each start alone, which
-``optimizer.plan`` solves one after the other; a pool of more than one process solves
-them at once, each on a process of its own, and refines the cheapest along the ladder
+A plan from several starts is the cheapest of the plans from each start alone, which
+``optimizer.plan`` solves one after the other. Where none depends on another's solve
+(``optimizer.independent_starts``: given starts, as a cost-model build's warm start and
+default guess, and ``options.starts`` but for the held-duration starts of free
+durations), a pool of more than one process solves them at once, each on a process of
+its own (``plan(start=i)``), and refines the cheapest along the ladder
 (``resolution``), so that the answer is that of ``optimizer.plan`` (the same plan, to
 the last bit, however many processes and however busy the machine), in the time of the
 slowest start where the processes have a core each (docs/BENCHMARKS.md, "The demo
@@ -45,8 +47,8 @@ from typing import Callable
 
 import numpy as np
 
-from energy_planner.trajectory import resolution, starts
-from energy_planner.trajectory.optimizer import Progress, plan, result_at
+from energy_planner.trajectory import resolution
+from energy_planner.trajectory.optimizer import Progress, independent_starts, plan, result_at
 from energy_planner.trajectory.problem import TrajectoryProblem
 from energy_planner.trajectory.result import PlanResult, Status
 
@@ -77,7 +79,7 @@ def _serve(conn, canceled) -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     while True:
         try:
-            problem, initial = conn.recv()
+            problem, initial, start = conn.recv()
         except (EOFError, OSError):
             return
         last, best = [-math.inf], [math.inf]
@@ -92,8 +94,8 @@ def _serve(conn, canceled) -> None:
                 conn.send(('progress', dataclasses.replace(progress, x=None)))
 
         try:
-            reply = ('result', plan(problem, initial=initial, feedback=feedback,
-                                    cancel=lambda: bool(canceled.value)))
+            reply = ('result', plan(problem, initial=initial, start=start,
+                                    feedback=feedback, cancel=lambda: bool(canceled.value)))
         except Exception as error:      # re-raised in the caller
             reply = ('error', error)
         try:
@@ -147,13 +149,14 @@ class SolverProcess:
 
     def plan(self, problem: TrajectoryProblem, *, initial=None,
              feedback: Callable[[Progress], None] | None = None,
-             cancel: Callable[[], bool] | None = None) -> PlanResult | Stopped:
+             cancel: Callable[[], bool] | None = None,
+             start: int | None = None) -> PlanResult | Stopped:
         """``optimizer.plan`` in the child, or Stopped when it had to be ended (the
         process is then gone). Raises what plan raised, or SolverProcessDied."""
         self._canceled.value = 0
         best, last = None, None
         started = time.monotonic()
-        self._conn.send((problem, initial))
+        self._conn.send((problem, initial, start))
         stop_at = started + hard_stop_s(problem.options.time_budget_s)
         while True:
             if self._conn.poll(POLL_S):
@@ -231,21 +234,23 @@ class SolverPool:
         """``optimizer.plan``, answered within ``hard_stop_s`` of the budget (or
         CANCEL_GRACE_S of a cancel) plus the time to pass the result back; several given
         starts at once where the pool has more than one process (module docstring)."""
-        if self.size > 1 and _separate_starts(problem, initial):
-            return self._plan_starts(problem, initial, feedback, cancel)
+        n_starts = independent_starts(problem, initial)
+        if self.size > 1 and n_starts > 1:
+            return self._plan_starts(problem, initial, n_starts, feedback, cancel)
         return self._plan_one(problem, initial, feedback, cancel)
 
-    def _plan_starts(self, problem, initial, feedback, cancel) -> PlanResult:
-        """The plan from the starts ``initial`` of ``optimizer.plan`` (each alone, at
+    def _plan_starts(self, problem, initial, n_starts, feedback, cancel) -> PlanResult:
+        """The plan from the ``n_starts`` starts of ``optimizer.plan`` (each alone, at
         once, in the plan's budget, the cheapest kept), refined along the ladder of
         ``problem``."""
         budget = _SharedBudget(problem.options.time_budget_s)
-        relay = _Relay(feedback, len(initial))
-        with ThreadPoolExecutor(len(initial), thread_name_prefix='plan-start') as threads:
-            futures = [threads.submit(self._plan_one, _unrefined(problem, starts=1), [x],
-                                      relay.of(i) if feedback else None, cancel, budget)
-                       for i, x in enumerate(initial)]
-            results = [_named(future.result(), i) for i, future in enumerate(futures)]
+        relay = _Relay(feedback, n_starts)
+        alone = _unrefined(problem)
+        with ThreadPoolExecutor(n_starts, thread_name_prefix='plan-start') as threads:
+            futures = [threads.submit(self._plan_one, alone, initial,
+                                      relay.of(i) if feedback else None, cancel, budget, i)
+                       for i in range(n_starts)]
+            results = [future.result() for future in futures]
         tried = [r for r in results if r is not None]
         if not tried:           # canceled before any start had a process
             return _without_plan(problem, Status.CANCELED, 'canceled before the solve began',
@@ -256,10 +261,11 @@ class SolverPool:
             budget.started)
 
     def _plan_one(self, problem, initial, feedback, cancel,
-                  shared: '_SharedBudget | None' = None) -> PlanResult | None:
-        """``optimizer.plan`` on one process of the pool; with a ``shared`` budget, in
-        what is left of it, or None where it was spent (or the plan canceled) before a
-        process was free."""
+                  shared: '_SharedBudget | None' = None,
+                  start: int | None = None) -> PlanResult | None:
+        """``optimizer.plan`` (from ``start`` alone) on one process of the pool; with a
+        ``shared`` budget, in what is left of it, or None where it was spent (or the plan
+        canceled) before a process was free."""
         process = self._take(shared, cancel)
         if process is None:
             return None
@@ -272,7 +278,8 @@ class SolverPool:
                 problem.options, time_budget_s=left))
         started = time.monotonic()
         try:
-            result = process.plan(problem, initial=initial, feedback=feedback, cancel=cancel)
+            result = process.plan(problem, initial=initial, feedback=feedback, cancel=cancel,
+                                  start=start)
         except SolverProcessDied:
             process.stop()
             raise
@@ -334,25 +341,10 @@ def _without_plan(problem: TrajectoryProblem, status: Status, message: str, term
                       boundary_error=math.nan, robot=problem.robot)
 
 
-def _separate_starts(problem: TrajectoryProblem, initial) -> bool:
-    """Whether ``initial`` is several starts that ``optimizer.plan`` solves apart from each
-    other: a list of them, without further perturbed starts of the first
-    (``options.starts`` beyond the list)."""
-    return isinstance(initial, list) and len(initial) > 1 and \
-        problem.options.starts <= len(initial)
-
-
-def _unrefined(problem: TrajectoryProblem, **options) -> TrajectoryProblem:
-    """``problem`` without the ladder of refinement, and with ``options``."""
+def _unrefined(problem: TrajectoryProblem) -> TrajectoryProblem:
+    """``problem`` without the ladder of refinement."""
     return dataclasses.replace(problem, options=dataclasses.replace(
-        problem.options, max_interior_control_points=0, **options))
-
-
-def _named(result: PlanResult | None, index: int) -> PlanResult | None:
-    """The plan of start ``initial[index]``, planned alone as ``initial[0]``, named so."""
-    if result is None or result.start != starts.given_name(0):
-        return result
-    return dataclasses.replace(result, start=starts.given_name(index))
+        problem.options, max_interior_control_points=0))
 
 
 def _cheapest(results: list[PlanResult]) -> PlanResult:
