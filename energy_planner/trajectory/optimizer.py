@@ -1149,7 +1149,7 @@ def independent_starts(problem: TrajectoryProblem, initial=None) -> int:
     if initial is None:
         held = starts.held_durations(problem, problem.layout.initial_guess())
         return problem.options.starts if held is None else 0
-    if isinstance(initial, np.ndarray):
+    if isinstance(initial, np.ndarray) and initial.ndim == 1:
         return problem.options.starts
     return max(problem.options.starts, len(initial))
 
