@@ -1225,8 +1225,7 @@ def _cell_builds() -> dict:
     processes = len(os.sched_getaffinity(0))
     common.progress(f'cost_model: the builds of the demo cell {demo.CELL}')
     builds = []
-    pool = SolverPool(processes)
-    try:
+    with SolverPool(processes) as pool:
         for objective, label, problem in demo.model_tasks(load_cell(demo.CELL)):
             common.progress(f'  {objective}, {label}')
             solver = _RecordingSolver(pool)
@@ -1249,8 +1248,6 @@ def _cell_builds() -> dict:
             common.progress(f'    {record["wall_s"]:.1f} s, {record["solves"]} solves'
                             + ('' if record['ok'] else f': {record["error"]}'))
             builds.append(record)
-    finally:
-        pool.close()
     return {'cell': demo.CELL, 'solver_processes': processes, 'builds': builds}
 
 

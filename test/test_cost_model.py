@@ -321,11 +321,8 @@ def test_local_build_on_a_real_task(ur10):
     np.testing.assert_allclose(model(times), costs, rtol=1e-12)
     assert model.max_relative_error < 0.1
     # On two solver processes (a sample's starts at once) the build is the same.
-    pool = SolverPool(2)
-    try:
+    with SolverPool(2) as pool:
         there = build_cost_model(problem, LocalSolver(pool=pool))
-    finally:
-        pool.close()
     np.testing.assert_array_equal([dataclasses.astuple(s) for s in there.samples],
                                   [dataclasses.astuple(s) for s in model.samples])
     np.testing.assert_array_equal(there.coefficients, model.coefficients)

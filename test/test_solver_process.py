@@ -42,9 +42,8 @@ def slow(ur10, budget_s):
 
 @pytest.fixture(scope='module')
 def pool():
-    pool = SolverPool(1)
-    yield pool
-    pool.close()
+    with SolverPool(1) as pool:
+        yield pool
 
 
 def test_a_plan_in_the_pool_is_the_plan_in_process(pool, ur10):
@@ -125,9 +124,8 @@ def test_what_plan_raises_is_raised_in_the_caller(pool, ur10):
 
 @pytest.fixture(scope='module')
 def pair():
-    pool = SolverPool(2)
-    yield pool
-    pool.close()
+    with SolverPool(2) as pool:
+        yield pool
 
 
 def starts_of(problem, neighbour_duration_s):

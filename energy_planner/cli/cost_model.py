@@ -65,19 +65,17 @@ def run(args) -> int:
         def progress(p):
             name = 'between' if p.stage == INTERMEDIATE_STAGE else f'T{p.stage} ='
             print(f'  {name} {p.execution_time_s:.4f} s: C* = {p.cost:.6g}', flush=True)
-        pool = SolverPool(len(os.sched_getaffinity(0)))
         try:
-            model = build_cost_model(problem, LocalSolver(pool=pool), t_max_s=args.t_max,
-                                     value_weight=args.weight if args.weight is not None
-                                     else DEFAULT_VALUE_WEIGHT,
-                                     intermediate_samples=DEFAULT_INTERMEDIATE_SAMPLES
-                                     if args.between is None else args.between,
-                                     progress=progress)
+            with SolverPool(len(os.sched_getaffinity(0))) as pool:
+                model = build_cost_model(
+                    problem, LocalSolver(pool=pool), t_max_s=args.t_max,
+                    value_weight=args.weight if args.weight is not None
+                    else DEFAULT_VALUE_WEIGHT,
+                    intermediate_samples=DEFAULT_INTERMEDIATE_SAMPLES
+                    if args.between is None else args.between, progress=progress)
         except SolveFailed as error:
             print(f'{spec.problem_id}: build failed: {error}')
             return EXIT_PLAN_FAILED
-        finally:
-            pool.close()
         if cache is not None:
             cache.put(key, model, {'task_id': spec.problem_id, 'robot_id': problem.robot.robot_id,
                                    'objective': problem.objective.value})

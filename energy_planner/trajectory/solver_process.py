@@ -192,7 +192,8 @@ class SolverPool:
     """``size`` solver processes for as many threads planning at once.
 
     ``plan`` blocks while every process is busy. A process that had to be stopped or
-    died is replaced at once. After ``close`` every plan raises RuntimeError.
+    died is replaced at once. After ``close`` (or the end of a ``with`` block) every plan
+    raises RuntimeError.
     """
 
     def __init__(self, size: int):
@@ -321,6 +322,12 @@ class SolverPool:
                 self._idle.put(None)            # for the next waiting thread
                 raise RuntimeError('the solver pool is closed')
             return process
+
+    def __enter__(self) -> 'SolverPool':
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
 
     def close(self) -> None:
         """Stop every process; a plan running meanwhile raises."""
