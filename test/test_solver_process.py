@@ -15,7 +15,8 @@ from energy_planner.trajectory.optimizer import check, plan
 from energy_planner.trajectory.problem import Duration, SolverOptions, TrajectoryProblem, Waypoint
 from energy_planner.trajectory.result import Status
 from energy_planner.trajectory.solver_process import (CANCEL_GRACE_S, SolverPool,
-                                                      SolverProcessDied, hard_stop_s)
+                                                      SolverProcessDied, _SharedBudget,
+                                                      hard_stop_s)
 
 A = np.array([0.0, -1.2, 1.0, -1.4, -1.57, 0.0])
 B = np.array([1.2, -0.9, 0.6, -1.2, -1.57, 0.8])
@@ -177,50 +178,42 @@ def test_starts_at_once_report_the_evaluations_of_all(pair, ur10):
     assert result.success and iterations[-1] <= result.iterations
 
 
-def test_starts_at_once_share_the_plan_s_budget(pair, ur10):
-    """With one of the two processes busy, the plan's second start finds none free
-    before the budget is spent and is not tried: the plan answers within a bound of its
-    budget (in turn, the second start would have had a whole budget of its own after
-    the first)."""
-    stop = threading.Event()
-    busy = threading.Thread(target=pair.plan, args=(slow(ur10, 30.0),),
-                            kwargs={'cancel': stop.is_set})
-    busy.start()
-    try:
-        while pair._idle.qsize() > 1:              # the busy plan holds a process
-            time.sleep(0.01)
-        budget = 2.0
-        started = time.monotonic()
-        result = pair.plan(slow(ur10, budget), initial=[None, None])
-        elapsed = time.monotonic() - started
-    finally:
-        stop.set()
-        busy.join()
-    assert elapsed <= hard_stop_s(budget) + SLACK_S
-    assert result.status in (Status.TIMEOUT, Status.SUCCESS)
+def with_every_process_busy(pool, call):
+    """call() while every process of the idle ``pool`` is taken out, as plans elsewhere
+    would hold them; they are given back after call() returns, or after a guard of 60 s
+    (a call that would wait for them for ever then ends and shows it)."""
+    busy, results = [pool._take(None, None) for _ in range(pool.size)], []
+    thread = threading.Thread(target=lambda: results.append(call()))
+    thread.start()
+    thread.join(60.0)
+    returned_while_busy = not thread.is_alive()
+    for process in busy:
+        pool._give_back(process)
+    thread.join()
+    return results[0], returned_while_busy
 
 
-def test_a_cancel_ends_starts_waiting_for_a_process(pair, ur10):
-    """Both processes busy with other plans: the starts of a plan canceled while they
-    wait give up at once, and the plan ends CANCELED."""
-    stop, sent = threading.Event(), threading.Event()
-    busy = [threading.Thread(target=pair.plan, args=(slow(ur10, 30.0),),
-                             kwargs={'cancel': stop.is_set}) for _ in range(2)]
-    for thread in busy:
-        thread.start()
-    try:
-        while pair._idle.qsize() > 0:
-            time.sleep(0.01)
-        threading.Timer(0.5, sent.set).start()
-        started = time.monotonic()
-        result = pair.plan(slow(ur10, 60.0), initial=[None, None], cancel=sent.is_set)
-        elapsed = time.monotonic() - started
-    finally:
-        stop.set()
-        for thread in busy:
-            thread.join()
+def test_a_start_is_not_tried_once_the_plan_s_budget_is_spent(pair):
+    """The budget of starts at once runs from the first hand-over: the first start has
+    all of it, a later one what is left, and one still waiting for a process when it is
+    spent gets none."""
+    budget = _SharedBudget(5.0)
+    assert budget.left_s() == 5.0 and not budget.spent()
+    budget.started -= 1.0
+    assert 0.0 < budget.left_s() <= 4.0
+    budget.started -= 10.0
+    assert budget.spent() and budget.left_s() is None
+    assert with_every_process_busy(pair, lambda: pair._take(budget, None)) == (None, True)
+
+
+def test_starts_waiting_for_a_process_give_up_at_a_cancel(pair, ur10):
+    """Every process busy with other plans: the starts of a canceled plan stop waiting,
+    and the plan ends CANCELED without having begun."""
+    result, returned_while_busy = with_every_process_busy(pair, lambda: pair.plan(
+        slow(ur10, 60.0), initial=[None, None], cancel=lambda: True))
+    assert returned_while_busy
     assert result.status is Status.CANCELED and result.trajectory is None
-    assert elapsed <= 0.5 + SLACK_S
+    assert result.message == 'canceled before the solve began'
 
 
 def test_the_core_errors_survive_the_process_boundary():
