@@ -14,7 +14,7 @@ import time
 from pathlib import Path
 
 from energy_planner.resources import config_file
-from energy_planner.run_info import machine, machine_line  # noqa: F401  (the sections' API)
+from energy_planner.run_info import ended, machine, machine_line  # noqa: F401  (the sections' API)
 
 REPO = Path(__file__).resolve().parents[1]
 PROBLEMS_ENV = 'ENERGY_PLANNER_PROBLEMS'
@@ -143,9 +143,11 @@ def reproduce(name: str) -> str:
 def finish_section(name: str, out_dir: Path, json_name: str, data: dict, markdown,
                    started: float) -> dict:
     """The end of a section's ``run``, once ``data['targets']`` is set: its elapsed time
-    into ``data``, a PASS/FAIL line per target, ``data`` written to ``out_dir/json_name``,
+    and what the machine did meanwhile (``run_info.ended``) into ``data``, a PASS/FAIL line per target, ``data`` written to ``out_dir/json_name``,
     and the result ``bench/run.py`` takes (``markdown(data)`` the section's text)."""
     data['elapsed_s'] = time.monotonic() - started
+    if 'machine' in data:
+        data['machine'] = ended(data['machine'])
     for t in data['targets']:
         progress(f'{"PASS" if t["passed"] else "FAIL"} {t["name"]}: {t["detail"]}')
     text = markdown(data)

@@ -1390,6 +1390,7 @@ def run(out_dir: Path, quick: bool = False) -> dict:
 
     data['targets'] = _targets(data)
     data['elapsed_s'] = time.monotonic() - started
+    data['machine'] = common.ended(data['machine'])
     common.write_json(out_dir / JSON_NAME, data)     # first: the figures survive a plot error
     _plot_fit(data['problems'], out_dir / FIT_PLOT_NAME)
     _plot_parameters(data['parameters'], data['gamma'], out_dir / PARAMETER_PLOT_NAME)

@@ -785,6 +785,7 @@ def run(out_dir: Path, quick: bool = False) -> dict:
 
     data['targets'] = _targets(data)
     data['elapsed_s'] = time.monotonic() - started
+    data['machine'] = common.ended(data['machine'])
     for t in data['targets']:
         common.progress(f'{"PASS" if t["passed"] else "FAIL"} {t["name"]}: {t["detail"]}')
     text = markdown(data)

@@ -6,8 +6,14 @@ from __future__ import annotations
 import math
 import os
 import platform
+import statistics
 import subprocess
+import time
 from pathlib import Path
+
+# The yardstick: rounds of calls, and calls per round.
+YARDSTICK_ROUNDS = 5
+YARDSTICK_CALLS = 2000
 
 
 def machine() -> dict:
@@ -33,7 +39,50 @@ def machine() -> dict:
     except OSError:
         load = math.nan
     return {'nproc': nproc, 'cpu': cpu, 'versions': versions, 'load_average_1min': load,
-            'platform': platform.platform()}
+            'platform': platform.platform(), 'yardstick_us': yardstick_us(),
+            'cpu_counters': _cpu_counters()}
+
+
+def ended(info: dict) -> dict:
+    """``info`` (``machine()`` at the start of a run) with what the machine did until now:
+    ``steal_share``, the share of this machine's CPU time that the host gave to others
+    (its 'steal' in /proc/stat; NaN where unknown), and ``yardstick_end_us``."""
+    start, now = info.get('cpu_counters'), _cpu_counters()
+    share = math.nan
+    if start is not None and now is not None and now[0] > start[0]:
+        share = (now[1] - start[1]) / (now[0] - start[0])
+    return {**info, 'steal_share': share, 'yardstick_end_us': yardstick_us()}
+
+
+def yardstick_us() -> float:
+    """How fast the machine is at this moment, in the solver's own step: the median time
+    of one Pinocchio ``computeRNEADerivatives`` of its 6-joint sample manipulator over
+    YARDSTICK_ROUNDS rounds of YARDSTICK_CALLS calls [µs]. On a shared host it changes
+    from hour to hour; the solve times of runs at different yardsticks are not
+    comparable."""
+    import numpy as np
+    import pinocchio as pin
+    model = pin.buildSampleModelManipulator()
+    data = model.createData()
+    q, qd, qdd = pin.neutral(model), np.full(model.nv, 0.5), np.full(model.nv, 1.0)
+    rounds = []
+    for _ in range(YARDSTICK_ROUNDS):
+        started = time.perf_counter()
+        for _ in range(YARDSTICK_CALLS):
+            pin.computeRNEADerivatives(model, data, q, qd, qdd)
+        rounds.append((time.perf_counter() - started) / YARDSTICK_CALLS * 1e6)
+    return statistics.median(rounds)
+
+
+def _cpu_counters() -> tuple[int, int] | None:
+    """(all CPU time, stolen CPU time) of the machine since boot, in ticks (/proc/stat),
+    or None where it cannot be read."""
+    try:
+        fields = Path('/proc/stat').read_text().split('\n', 1)[0].split()
+        ticks = [int(f) for f in fields[1:9]]
+    except (OSError, ValueError, IndexError):
+        return None
+    return sum(ticks), ticks[7]
 
 
 def _version(module: str) -> str:
@@ -51,12 +100,21 @@ def _version(module: str) -> str:
 
 
 def machine_line(info: dict) -> str:
-    """The machine as one markdown line."""
+    """The machine as one markdown line (with ``ended``'s figures where it has them)."""
     v = info['versions']
-    return (f'Machine: {info["nproc"]} CPUs (nproc), {info["cpu"]}; Python {v["python"]}, '
+    line = (f'Machine: {info["nproc"]} CPUs (nproc), {info["cpu"]}; Python {v["python"]}, '
             f'numpy {v["numpy"]}, pinocchio {v["pinocchio"]}, nlopt {v["nlopt"]}, '
             f'ruckig {v["ruckig"]}; 1-min load average at start '
-            f'{info["load_average_1min"]:.2f} (shared machine: timings are noisy).')
+            f'{info["load_average_1min"]:.2f} (shared machine: timings are noisy)')
+    if 'yardstick_us' in info:
+        line += (f'; yardstick (`run_info.yardstick_us`, one RNEA derivative) '
+                 f'{info["yardstick_us"]:.2f} µs at start')
+        if 'yardstick_end_us' in info:
+            line += f', {info["yardstick_end_us"]:.2f} µs at the end'
+    if math.isfinite(info.get('steal_share', math.nan)):
+        line += f'; CPU time taken by the host (steal) {100 * info["steal_share"]:.1f} %'
+    return line + '.'
+
 
 
 def commit(directory: str | Path = '.') -> str:

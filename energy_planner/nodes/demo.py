@@ -168,7 +168,7 @@ def run(args) -> int:
                 info = demo_page.RunInfo(
                     date=time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime()),
                     commit=run_info.commit(Path(results).parent),
-                    machine=run_info.machine_line(machine), cell=cell.cell_id,
+                    machine=run_info.machine_line(run_info.ended(machine)), cell=cell.cell_id,
                     duration_s=time.monotonic() - run_started)
                 if getattr(args, 'section', False):
                     line = demo_page.LineRun(
