@@ -15,6 +15,9 @@ from energy_planner.errors import ConfigError, EnergyPlannerError
 from energy_planner.resources import config_file
 from energy_planner.robot import Robot, load_robot
 
+# The longest the executor waits before it looks at the context again (``main``) [s].
+SHUTDOWN_POLL_S = 0.5
+
 
 def load_robots(entries) -> dict[str, Robot]:
     """Robots by id from a ``robots`` parameter: shipped ids (config/robots/<id>.yaml) or
@@ -82,21 +85,34 @@ async def in_thread(node, function, *args, name: str = 'work', start=None):
 
 
 def main(node_class, name: str, args=None) -> None:
-    """Run ``node_class()`` on a multi-threaded executor until shutdown. A bad
-    configuration ends the process with status 1 and one line naming the file and key."""
+    """Run ``node_class()`` on a multi-threaded executor until shutdown (SIGINT, SIGTERM).
+    A bad configuration ends the process with status 1 and one line naming the file and
+    key.
+
+    The executor looks at the context at least every SHUTDOWN_POLL_S: on SIGTERM, rclpy's
+    signal handling wakes it before it shuts the context down (rclpy 7.1,
+    ``signal_handler.cpp``: the guard conditions first, then the contexts), so that an
+    executor that looks in between would wait on for ever (trajectory_service did, in 3 of
+    14 runs of test_readme.py's shutdown)."""
     rclpy.init(args=args)
     node = None
     try:
         node = node_class()
         executor = MultiThreadedExecutor()
         executor.add_node(node)
-        executor.spin()
+        while rclpy.ok():
+            executor.spin_once(timeout_sec=SHUTDOWN_POLL_S)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except (ConfigError, ParameterException) as error:
         # ParameterException: a parameter of the wrong type (rclpy names it).
         rclpy.logging.get_logger(name).fatal(f'bad configuration: {error}')
         raise SystemExit(1) from None
+    except Exception:
+        # Stopped (SIGINT, SIGTERM) while the node was being made: its context is gone,
+        # and rclpy's calls on it fail; nothing went wrong.
+        if rclpy.ok():
+            raise
     finally:
         if node is not None:
             node.destroy_node()
