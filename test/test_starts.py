@@ -43,6 +43,31 @@ def test_nothing_is_held_where_no_duration_is_free_or_time_is_the_objective(ur10
     assert starts.held_durations(fastest, fastest.layout.initial_guess()) is None
 
 
+def test_energy_over_a_single_sector_is_planned_from_the_guess_itself(ur10):
+    """No held start for energy loss from A to B (either objective); for effort, and for
+    energy with a via point, the held start stays. The plan from the guess costs no more
+    than the free plan continued from the plan at the guess's duration."""
+    for objective in (Objective.ENERGY_LOSS, Objective.ENERGY_LOSS_SHARED_BUS):
+        problem = TrajectoryProblem(ur10, (Waypoint(A), Waypoint(B)), objective,
+                                    Duration.free())
+        assert starts.held_durations(problem, problem.layout.initial_guess()) is None
+    effort = dataclasses.replace(problem, objective=Objective.EFFORT)
+    assert starts.held_durations(effort, effort.layout.initial_guess()) is not None
+    via = via_problem(ur10, Objective.ENERGY_LOSS)
+    assert starts.held_durations(via, via.layout.initial_guess()) is not None
+
+    problem = dataclasses.replace(problem, objective=Objective.ENERGY_LOSS)
+    free = plan(problem)
+    assert free.success and free.start == starts.DEFAULT_GUESS, free.message
+    guess = problem.layout.initial_guess()
+    at_guess = plan(TrajectoryProblem(ur10, problem.waypoints, problem.objective,
+                                      Duration.given(float(problem.layout.durations(guess)[0]))))
+    continued = plan(problem, initial=problem.layout.warm_start(
+        at_guess.trajectory.reduced, at_guess.trajectory.durations))
+    assert continued.success, continued.message
+    assert free.cost <= continued.cost * (1 + 1e-3)
+
+
 def test_a_free_duration_plan_is_no_dearer_than_the_plan_at_the_guess_s_duration(ur10):
     """Effort from A to B: from the guess itself the free plan settles at a short motion
     with the arm stretched; the plan at the guess's duration folds the elbow, and the

@@ -6,7 +6,13 @@ optimum depends on the basin it starts in, other starts reach other optima.
   and settle in the nearest one (a short effort plan that keeps the arm stretched, for
   one). The same problem with the guess's durations given first lets the path find the
   basin that this much time affords (folding the elbow, say); the free problem then
-  moves the durations from there.
+  moves the durations from there. Not for energy loss over a single sector (either
+  objective): there the free plan from the guess itself finds as cheap an optimum,
+  sooner. Measured on P4, the README's service example, O2 and 14 random single-sector
+  problems of 0–8 kg: without the held start the same cost within 0.02 % in 14, 1.9 %
+  less in two and 0.6 % more in one (a 0.56 J motion), in 0.38–0.97 of the CPU time
+  (P4: 0.57). With a via point the held start pays (P6: 1.75 % cheaper), and for effort
+  (P2: 10.9 %).
 * **Stretched** (``stretched``): the guess with one sector's duration doubled before its
   durations are held (a given total keeps its value, so the others shrink): where
   passing times are free, the optimum depends on which sector takes the time (P5's
@@ -48,10 +54,13 @@ def perturbed_name(first: str, index: int) -> str:
 
 def held_durations(problem: TrajectoryProblem, x: np.ndarray) -> TrajectoryProblem | None:
     """``problem`` with every free sector duration held at that of x (interior passing
-    times and the total duration given); None where none is free or the objective is the
-    duration itself. Free waypoint positions, velocities and accelerations stay free."""
+    times and the total duration given); None where none is free, the objective is the
+    duration itself, or energy over a single sector (module docstring). Free waypoint
+    positions, velocities and accelerations stay free."""
     layout = problem.layout
     if problem.objective is Objective.TIME or all(i is None for i in layout.duration):
+        return None
+    if problem.objective is not Objective.EFFORT and problem.n_sectors == 1:
         return None
     times = np.concatenate([[0.0], np.cumsum(layout.durations(x))])
     last = len(problem.waypoints) - 1
