@@ -81,6 +81,7 @@ ROBOT = load_robot(robot_config('ur10'))
 LOW, HIGH = ROBOT.limits.position_min, ROBOT.limits.position_max
 A = np.array([0.0, -1.8, 1.6, -1.4, -1.57, 0.0])
 B = np.array([1.4, -1.1, 0.9, -1.3, -1.57, 0.8])
+W = np.array([0.7, -1.9, 1.9, -1.6, -1.57, 0.4])
 
 OK = ErrorCode.SUCCESS
 INVALID = ErrorCode.INVALID_REQUEST
@@ -1567,9 +1568,14 @@ def test_a_worker_killed_mid_build_is_replaced_and_nothing_corrupt_is_cached(tmp
 
 
 def _slow_problem(k=24, quadrature=120):
+    """Energy from A through W to B, W's passing time, velocity and acceleration free:
+    seconds of solving at k = 24 (the held-duration start, then the free plan), with
+    feedback from its first evaluation on."""
     msg = TrajectoryProblem(robot_id='ur10', objective=TrajectoryProblem.ENERGY_LOSS,
                             duration_mode=TrajectoryProblem.DURATION_FREE,
-                            waypoints=[joint_wp(A), joint_wp(B)])
+                            waypoints=[joint_wp(A), joint_wp(W, velocity_free=True,
+                                                             acceleration_free=True),
+                                       joint_wp(B)])
     msg.options.interior_control_points, msg.options.quadrature_points = k, quadrature
     msg.options.time_budget_s = 30.0
     msg.options.skip_baseline = True
