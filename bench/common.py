@@ -143,8 +143,9 @@ def reproduce(name: str) -> str:
 def finish_section(name: str, out_dir: Path, json_name: str, data: dict, markdown,
                    started: float) -> dict:
     """The end of a section's ``run``, once ``data['targets']`` is set: its elapsed time
-    and what the machine did meanwhile (``run_info.ended``) into ``data``, a PASS/FAIL line per target, ``data`` written to ``out_dir/json_name``,
-    and the result ``bench/run.py`` takes (``markdown(data)`` the section's text)."""
+    and what the machine did meanwhile (``run_info.ended``) into ``data``, a PASS/FAIL
+    line per target, ``data`` written to ``out_dir/json_name``, and the result
+    ``bench/run.py`` takes (``markdown(data)`` the section's text)."""
     data['elapsed_s'] = time.monotonic() - started
     if 'machine' in data:
         data['machine'] = ended(data['machine'])

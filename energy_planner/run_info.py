@@ -55,11 +55,12 @@ def ended(info: dict) -> dict:
 
 
 def yardstick_us() -> float:
-    """How fast the machine is at this moment, in the solver's own step: the median time
-    of one Pinocchio ``computeRNEADerivatives`` of its 6-joint sample manipulator over
-    YARDSTICK_ROUNDS rounds of YARDSTICK_CALLS calls [µs]. On a shared host it changes
-    from hour to hour; the solve times of runs at different yardsticks are not
-    comparable."""
+    """A measure of the machine's speed at this moment, in the solver's innermost step:
+    the median time of one Pinocchio ``computeRNEADerivatives`` of its 6-joint sample
+    manipulator over YARDSTICK_ROUNDS rounds of YARDSTICK_CALLS calls [µs]. Runs at
+    different yardsticks ran on a differently fast machine; equal yardsticks do not make
+    two runs comparable, since not every slow spell of a shared host shows in a step this
+    small."""
     import numpy as np
     import pinocchio as pin
     model = pin.buildSampleModelManipulator()

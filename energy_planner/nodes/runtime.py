@@ -92,8 +92,8 @@ def main(node_class, name: str, args=None) -> None:
     The executor looks at the context at least every SHUTDOWN_POLL_S: on SIGTERM, rclpy's
     signal handling wakes it before it shuts the context down (rclpy 7.1,
     ``signal_handler.cpp``: the guard conditions first, then the contexts), so that an
-    executor that looks in between would wait on for ever (trajectory_service did, in 3 of
-    14 runs of test_readme.py's shutdown)."""
+    executor that looks in between waits on for ever (trajectory_service did, in 3 of 11
+    runs of test_readme.py's shutdown)."""
     rclpy.init(args=args)
     node = None
     try:
