@@ -103,9 +103,11 @@ def test_the_lean_working_set_reaches_the_optimum_with_every_row(ur10, monkeypat
                                                                  via):
     """For SLSQP and effort the opposite sides' hull rows start outside the working set
     and join when a run escapes past them; the solve must end where it ends with every
-    row."""
+    row. (A budget that no machine reaches: SLSQP stops by its tolerances here, not at a
+    time that depends on how busy the machine is.)"""
     p = dataclasses.replace(problem(ur10, Objective.EFFORT, Duration.given(duration), via),
-                            options=dataclasses.replace(OPTIONS, solver='slsqp'))
+                            options=dataclasses.replace(OPTIONS, solver='slsqp',
+                                                        time_budget_s=600.0))
     escapes = []
     solve_working_set = TrajectoryOptimizer._solve_working_set
 
@@ -122,6 +124,7 @@ def test_the_lean_working_set_reaches_the_optimum_with_every_row(ur10, monkeypat
     full = plan(p)
     assert not any(escapes)
     assert lean.status is Status.SUCCESS and full.status is Status.SUCCESS
+    assert 'time budget' not in lean.termination + full.termination
     assert lean.cost == pytest.approx(full.cost, rel=1e-4)
 
 
