@@ -475,13 +475,14 @@ def test_processes_killed_at_random_moments_leave_a_readable_cache(path):
         if rep % 5 == 0:
             time.sleep(rng.uniform(0.0, 0.4))     # anywhere, opening the file included
         else:
+            # Busy writing, however fast the machine: after its first put returned.
             assert child.stdout.readline() == 'ready\n'
+            completed.append(child.stdout.readline().strip())
             time.sleep(rng.uniform(0.0, 0.15))
         child.send_signal(signal.SIGKILL)
         out, err = child.communicate(timeout=30)
         assert child.returncode == -signal.SIGKILL, err
         completed += [line for line in out.split() if line != 'ready']
-    assert len(completed) > 20       # the children were busy writing when killed
     with CostModelCache(path) as cache:
         keys = cache.keys()
         # Every put that returned is there; a put killed after its commit may be too.
