@@ -1181,8 +1181,10 @@ def test_a_burst_beyond_max_pending_is_answered_in_full_and_the_excess_gets_busy
 
 
 # Beyond hard_stop_s(budget) the solver pool ends the plan (trajectory.solver_process);
-# passing the answer back and a loaded machine take the rest.
-BUDGET_OVERRUN_S = 1.0
+# passing the answer back and a loaded machine take the rest: beside a running make demo,
+# the answer of the 20-waypoint case (a 38 s motion, its torques at every sample) came
+# 1.6 s after the plan's end.
+BUDGET_OVERRUN_S = 2.0
 
 
 @pytest.mark.parametrize('waypoints, k, quadrature', [(2, 24, 120), (8, 5, 30), (20, 3, 8),
