@@ -1187,11 +1187,12 @@ def test_a_burst_beyond_max_pending_is_answered_in_full_and_the_excess_gets_busy
 BUDGET_OVERRUN_S = 2.0
 
 
-@pytest.mark.parametrize('waypoints, k, quadrature', [(2, 24, 120), (8, 5, 30), (20, 3, 8),
+@pytest.mark.parametrize('waypoints, k, quadrature', [(3, 24, 120), (8, 5, 30), (20, 3, 8),
                                                       (2, 64, 200)])
 def test_the_time_budget_holds(planner, waypoints, k, quadrature):
     """Also where one solver iteration, or the set-up, takes longer than the budget (the
-    last two cases: in process they answered seconds late)."""
+    last two cases: in process they answered seconds late). Unbudgeted, the first and
+    the third plan for longer than the bound, the last for minutes."""
     budget = 0.5
     msg = TrajectoryProblem(robot_id='ur10', objective=TrajectoryProblem.ENERGY_LOSS,
                             duration_mode=TrajectoryProblem.DURATION_FREE,
