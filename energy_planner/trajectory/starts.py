@@ -17,7 +17,8 @@ optimum depends on the basin it starts in, other starts reach other optima.
   durations are held (a given total keeps its value, so the others shrink): where
   passing times are free, the optimum depends on which sector takes the time (P5's
   C*(T) switches between a via point passed early and late); where only the total is
-  free, a longer motion. These are starts 2 … S + 1 of ``options.starts``.
+  free, a longer motion. These are starts 2 … S + 1 of ``options.starts``, where the
+  durations are held at all (not for energy loss over a single sector).
 * **Perturbed** (``perturbed``): the interior control points displaced at random and
   free durations scaled, seeded by the start's index so that plans are reproducible;
   the starts after those.
