@@ -9,6 +9,8 @@ cost C*(θ) is compared with central differences of re-solved optima (step 1e-3)
 carry the solver's tolerance, so that check is relative 2%.
 """
 
+import dataclasses
+
 import numpy as np
 import pinocchio as pin
 import pytest
@@ -135,6 +137,23 @@ def test_placement_is_not_worse_and_holds_every_limit(ur10):
         reached = robot.base_pose * robot.tool_pose(q_end)
         goal = problem.motions[0].waypoints[-1].pose
         assert np.allclose(reached.homogeneous, goal.homogeneous, atol=1e-8)
+
+
+def test_a_placement_whose_plans_refine_moves_on_their_finest_rung(ur10):
+    """Each base pose's plan refined to k = 6: the envelope gradient and the next pose's
+    start are of the rung the plan ended on (they were of the problem as posed, whose
+    layout is smaller: the placement failed at its second pose)."""
+    def placed(options):
+        return bp.place_base(bp.BasePlacementProblem(
+            ur10, task(ur10), Objective.EFFORT, options,
+            bp.PlacementOptions(bounds={'x': (-0.05, 0.05), 'y': (-0.05, 0.05)},
+                                max_evaluations=8), seed=A))
+    coarse = placed(SMALL)
+    fine = placed(dataclasses.replace(SMALL, max_interior_control_points=6))
+    assert fine.success, fine.message
+    assert [p.trajectory.spline.n_interior for p in fine.plans] == [6]
+    assert fine.cost < fine.start_cost and fine.cost < coarse.cost
+    assert all(p.limits.within(LIMIT_TOLERANCE) for p in fine.plans)
 
 
 def test_an_unreachable_start_pose_names_the_waypoint(ur10):

@@ -1,4 +1,5 @@
 """Message ↔ core round trips (no rclpy.init needed)."""
+import dataclasses
 from pathlib import Path
 
 import numpy as np
@@ -9,7 +10,7 @@ from energy_planner_msgs.msg import ErrorCode, TrajectoryProblem as ProblemMsg, 
 from energy_planner.errors import InfeasibleError, InvalidRequestError, UnknownRobotError
 from energy_planner.nodes import conversions
 from energy_planner.robot import Payload
-from energy_planner.trajectory import evaluate
+from energy_planner.trajectory import evaluate, resolution
 from energy_planner.trajectory.objective import Objective
 from energy_planner.trajectory.problem import Duration, SolverOptions, TrajectoryProblem, Waypoint
 
@@ -155,6 +156,14 @@ def test_a_build_solve_asks_for_what_the_builder_reads(ur10):
     assert fastest.duration_mode == ProblemMsg.DURATION_FREE
     assert not fastest.options.compute_duration_slope
     assert not fastest.options.warm_start_spline_coordinates
+    # The minimum time of a task whose plans refine: at the first rung alone.
+    refining = conversions.problem_to_msg(dataclasses.replace(problem, options=SolverOptions(
+        interior_control_points=3, max_interior_control_points=9)))
+    first = conversions.build_solve_msg(refining, Objective.TIME, None, None, first_rung=3)
+    request = conversions.plan_request_from_msg(first, {'ur10': ur10}, DEFAULTS)
+    assert resolution.ladder(request.problem.options.interior_control_points,
+                             request.problem.options.max_interior_control_points) == [3]
+    assert refining.options.max_interior_control_points == 9
     # The task's own message is left as it was.
     assert task.objective == ProblemMsg.ENERGY_LOSS and not task.options.skip_baseline
     # A cost model's task ignores the duration it is sent with.

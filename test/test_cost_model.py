@@ -328,6 +328,23 @@ def test_local_build_on_a_real_task(ur10):
     np.testing.assert_array_equal(there.coefficients, model.coefficients)
 
 
+def test_a_build_whose_plans_refine_has_the_minimum_time_of_their_first_rung(ur10):
+    """Refined to k = 4, the minimum time is shorter than at k = 2, where a refined plan
+    begins: at 1.01 of that time the first rung finds no trajectory and the build failed.
+    Its T_min is the first rung's, and refinement lowers every sample below the same
+    build's unrefined C*."""
+    coarse = dataclasses.replace(SMALL, interior_control_points=2)
+    problem = TrajectoryProblem(ur10, (Waypoint(A), Waypoint(B)), Objective.ENERGY_LOSS,
+                                options=dataclasses.replace(coarse,
+                                                            max_interior_control_points=4))
+    refined = build_cost_model(problem, LocalSolver())
+    unrefined = build_cost_model(dataclasses.replace(problem, options=coarse), LocalSolver())
+    assert refined.t_min_s == unrefined.t_min_s
+    assert all(np.isfinite(s.slope) for s in refined.samples)
+    assert refined.samples[0].cost < unrefined(refined.samples[0].time_s) * (1 - 0.05)
+    assert min(s.cost for s in refined.samples) < min(s.cost for s in unrefined.samples)
+
+
 def test_cli_builds_sweeps_and_caches(tmp_path):
     command = [sys.executable, '-m', 'energy_planner.cli', 'cost-model', 'reference', '--id',
                'P1-effort-fixed', '--control-points', '3', '--quadrature-points', '12',

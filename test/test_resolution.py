@@ -9,6 +9,7 @@ from energy_planner.trajectory import resolution
 from energy_planner.trajectory.objective import Objective
 from energy_planner.trajectory.optimizer import TrajectoryOptimizer, plan
 from energy_planner.trajectory.problem import Duration, SolverOptions, TrajectoryProblem, Waypoint
+from energy_planner.trajectory.sensitivity import duration_slope
 
 A = np.array([0.0, -1.8, 1.6, -1.4, -1.57, 0.0])
 B = np.array([1.4, -1.1, 0.9, -1.3, -1.57, 0.8])
@@ -96,3 +97,28 @@ def test_a_rung_starts_within_its_hull_rows_moved_by_little(ur10):
     assert worst_hull_row(moved) <= 1e-7
     assert 0.0 < np.abs(moved - x).max() < 0.1
     assert optimizer.within_hull(moved) is moved
+
+
+def test_the_solved_problem_of_a_refined_plan_is_its_rung_and_gives_its_duration_slope(ur10):
+    """A refined plan's decision vector is in its last rung's layout: the envelope slope
+    dC*/dT there matches the differences of that rung's plans at T ± h, and the
+    problem as posed refuses it instead of giving a slope of the wrong layout."""
+    problem = effort_problem(ur10, max_interior_control_points=8)
+    result = plan(problem)
+    assert result.success and result.trajectory.spline.n_interior == 8, result.message
+    solved = resolution.solved_problem(problem, result)
+    assert solved.options.interior_control_points == 8
+    assert solved.layout.size == len(result.decision)
+    slope = duration_slope(solved, result.decision)
+    h = 0.01
+    costs = []
+    for t in (2.0 + h, 2.0 - h):
+        rung = solved.with_duration(Duration.given(t))
+        costs.append(plan(rung, initial=[rung.layout.warm_start(
+            result.trajectory.reduced, result.trajectory.durations)]).cost)
+    assert slope.slope == pytest.approx((costs[0] - costs[1]) / (2 * h), rel=0.05)
+    with pytest.raises(ValueError, match='layout'):
+        duration_slope(problem, result.decision)
+    coarse = plan(effort_problem(ur10))
+    assert resolution.solved_problem(effort_problem(ur10), coarse).layout.size == \
+        len(coarse.decision)

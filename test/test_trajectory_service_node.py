@@ -12,6 +12,11 @@ from rclpy.action import ActionClient
 from rclpy.parameter import Parameter
 
 from energy_planner.nodes.trajectory_service import TrajectoryServiceNode
+from energy_planner.trajectory import optimizer, resolution, sensitivity
+from energy_planner.trajectory.objective import Objective
+from energy_planner.trajectory.problem import Duration, SolverOptions
+from energy_planner.trajectory.problem import TrajectoryProblem as TrajectoryProblemCore
+from energy_planner.trajectory.problem import Waypoint as WaypointCore
 from rostools import call, ros_session, spin_until_done
 
 A = [0.0, -1.8, 1.6, -1.4, -1.57, 0.0]
@@ -66,6 +71,24 @@ def test_a_good_request_is_planned_within_limits(session):
                report.max_acceleration_ratio) <= 1.0 + 1e-3
     assert response.plan.baseline.available
     assert response.plan.cost < response.plan.baseline.equal_duration_cost
+
+
+def test_a_refined_plan_reports_the_duration_slope_of_its_finest_rung(session, ur10):
+    """The slope of the plan refined to k = 8 is that of the k = 8 rung's layout (the
+    request's own, k = 5, gave a number of the wrong layout)."""
+    msg = problem()
+    msg.options.max_interior_control_points = 8
+    msg.options.compute_duration_slope = True
+    response = plan(session, msg)
+    assert response.success, response.message
+    here = TrajectoryProblemCore(ur10, (WaypointCore(np.array(A)), WaypointCore(np.array(B))),
+                                 Objective.EFFORT, Duration.given(2.0),
+                                 SolverOptions(max_interior_control_points=8))
+    result = optimizer.plan(here)
+    assert response.plan.interior_control_points == result.trajectory.spline.n_interior == 8
+    expected = sensitivity.duration_slope(resolution.solved_problem(here, result),
+                                          result.decision).slope
+    assert response.plan.duration_slope == pytest.approx(expected, rel=1e-9)
 
 
 @pytest.mark.parametrize('mutate, code, field', [

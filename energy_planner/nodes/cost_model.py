@@ -223,16 +223,19 @@ class RosSolver:
         self.shared = shared
         self.reuse = reuse
 
-    def _solve(self, objective, duration_s, warm, what) -> Solve:
+    def _solve(self, objective, duration_s, warm, what, first_rung=None) -> Solve:
         msg = conversions.build_solve_msg(self.problem_msg, objective, duration_s,
-                                          None if warm is None else warm.warm_start)
+                                          None if warm is None else warm.warm_start,
+                                          first_rung)
         return self.shared.solve(
             conversions.message_key(msg),
             lambda: conversions.solve_from_plan(self.pool.solve(msg, what, self.cancel).plan),
             self.cancel, self.reuse)
 
     def minimum_time(self, problem):
-        return self._solve(Objective.TIME, None, None, 'minimum time (T1)')
+        # Unrefined (scheduling.build.unrefined), at the task's resolution.
+        return self._solve(Objective.TIME, None, None, 'minimum time (T1)',
+                           problem.options.interior_control_points)
 
     def free_time(self, problem, warm=None):
         return self._solve(problem.objective, None, warm, 'free time (T2)')

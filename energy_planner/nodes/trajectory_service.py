@@ -34,7 +34,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 
 from energy_planner.errors import EnergyPlannerError
 from energy_planner.nodes import conversions, runtime
-from energy_planner.trajectory import comparison, sensitivity
+from energy_planner.trajectory import comparison, resolution, sensitivity
 from energy_planner.trajectory.base_placement import place_base
 from energy_planner.trajectory.problem import SolverOptions
 from energy_planner.trajectory.solver_process import SolverPool
@@ -174,7 +174,8 @@ class TrajectoryServiceNode(Node):
                 if request.with_baseline and result.trajectory is not None else None
             slope = math.nan
             if request.with_duration_slope and result.success:
-                slope = sensitivity.duration_slope(request.problem, result.decision).slope
+                slope = sensitivity.duration_slope(
+                    resolution.solved_problem(request.problem, result), result.decision).slope
             code = conversions.STATUS_CODES[result.status]
             message = result.message if result.success else \
                 f'{result.status.value}: {result.message}'

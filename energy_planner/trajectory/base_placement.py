@@ -52,7 +52,7 @@ import pinocchio as pin
 
 from energy_planner.errors import InfeasibleError, InvalidRequestError
 from energy_planner.robot import Payload, Robot
-from energy_planner.trajectory import ik
+from energy_planner.trajectory import ik, resolution
 from energy_planner.trajectory.objective import Objective
 from energy_planner.trajectory.optimizer import TrajectoryOptimizer, plan
 from energy_planner.trajectory.problem import (Duration, SolverOptions, TaskSpaceWaypoint,
@@ -481,11 +481,13 @@ def place_base(problem: BasePlacementProblem) -> BasePlacementResult:
             if not result.success:
                 state['rejected'] = f'motions[{m}]: {result.status.value}: {result.message}'
                 return None
-            cost, grad, _ = envelope_gradient(at, result.decision)
+            cost, grad, _ = envelope_gradient(dataclasses.replace(
+                at, problem=resolution.solved_problem(at.problem, result)), result.decision)
             plans.append(result)
             total += cost
             gradient += grad
-        state['decisions'] = [result.decision for result in plans]
+        state['decisions'] = [resolution.start_from(at.problem, result)
+                              for at, result in zip(motions, plans)]
         log.debug('base %s: cost %.6g', np.round(theta, 5), total)
         if state['best'] is None or total < state['best'][0]:
             state['best'] = (total, theta.copy(), gradient, tuple(plans))

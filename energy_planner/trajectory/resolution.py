@@ -53,6 +53,27 @@ def at_rung(problem: TrajectoryProblem, k: int, budget_s: float) -> TrajectoryPr
         quadrature_points=max(options.quadrature_points, 2 * k + 4)))
 
 
+def solved_problem(problem: TrajectoryProblem, result: PlanResult) -> TrajectoryProblem:
+    """The problem whose decision vector ``result.decision`` is, of a successful plan of
+    ``problem``: ``problem`` itself, or the rung its refinement ended on (``at_rung``).
+    What works on a plan's solution in its own layout takes it: the multipliers of
+    ``sensitivity``, the start of a neighbouring plan (``start_from``)."""
+    k = result.trajectory.spline.n_interior
+    if k == problem.options.interior_control_points:
+        return problem
+    return at_rung(problem, k, problem.options.time_budget_s)
+
+
+def start_from(problem: TrajectoryProblem, result: PlanResult):
+    """A start of ``problem`` at a successful plan ``result`` of a neighbouring problem
+    with the same layout (another base placement, the same options): its decision vector,
+    or, where the plan was refined beyond ``problem``'s resolution, its trajectory on
+    ``problem``'s splines by least squares (``DecisionLayout.warm_start``)."""
+    if result.trajectory.spline.n_interior == problem.options.interior_control_points:
+        return result.decision
+    return problem.layout.warm_start(result.trajectory.reduced, result.trajectory.durations)
+
+
 def refined(problem: TrajectoryProblem, first: PlanResult,
             plan_at: Callable[[TrajectoryProblem, object], PlanResult],
             started: float) -> PlanResult:

@@ -46,11 +46,15 @@ def duration_slope(problem: TrajectoryProblem, decision: np.ndarray) -> Duration
     """dC*/dT of a solved problem with a given duration.
 
     Args:
-        problem: Solved with ``Duration.given(T)``.
+        problem: Solved with ``Duration.given(T)``; of a refined plan, the rung it ended
+            on (``resolution.solved_problem``).
         decision: Its solution (``PlanResult.decision``).
     """
     if problem.duration.value is None:
         raise ValueError('the duration slope needs a problem with a given duration')
+    if len(decision) != problem.layout.size:
+        raise ValueError(f'the decision has {len(decision)} values, the problem\'s layout '
+                         f'{problem.layout.size} (a refined plan: resolution.solved_problem)')
     free = problem.with_duration(Duration.free())
     layout, free_layout = problem.layout, free.layout
     x = np.empty(free_layout.size)
