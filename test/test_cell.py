@@ -654,6 +654,31 @@ def test_a_shared_bus_task_starts_from_the_energy_loss_optimum(cell):
     assert shared <= loss_start.cost + 1e-9
 
 
+def test_a_refining_cell_task_starts_from_the_time_optimal_motion_of_its_first_rung(cell):
+    """Where the cell's plans refine, the time-optimal start is planned unrefined: a
+    finer rung's is shorter than the task's first rung can follow (resolution.unrefined);
+    the task's own solve keeps the cell's refinement."""
+    class Recording(StretchedRuckig):
+        def __init__(self):
+            super().__init__()
+            self.requests = []
+
+        def plan(self, problem, warm):
+            self.requests.append((problem.objective,
+                                  problem.options.max_interior_control_points))
+            return super().plan(problem, warm)
+
+    planner = Recording()
+    refining = dataclasses.replace(cell, options=dataclasses.replace(
+        cell.options, max_interior_control_points=cell.options.interior_control_points + 2))
+    s = CellScheduler(refining, Objective.ENERGY_LOSS, Models(), planner)
+    s.add(_arrivals(refining)[0])
+    assert s.replan(now=-10.0).tasks
+    assert planner.requests[:2] == [
+        (Objective.TIME, 0),
+        (Objective.ENERGY_LOSS, refining.options.max_interior_control_points)]
+
+
 def test_further_pick_iterations_and_retimes_continue_from_the_task_s_own_motion(cell):
     """Only a task's first solve starts from the time-optimal motion: each further pick
     iteration starts from the previous one's motion, a retime from the motion at its

@@ -620,7 +620,7 @@ def build_solve_msg(task: ProblemMsg, objective: Objective, duration_s: float | 
     message for ``objective`` at ``duration_s`` (None: free), without the baseline, with
     dC*/dT where the duration is given, started from ``warm_start``
     (``plan_warm_start``); ``first_rung``: with this many interior control points and no
-    refinement (``scheduling.build.unrefined``). A build uses the cost, slope and spline
+    refinement (``resolution.unrefined``). A build uses the cost, slope and spline
     of a solve, not its samples: two of them (also for a long T4, which would exceed the
     output-sample limit at the default period)."""
     msg = copy.deepcopy(task)

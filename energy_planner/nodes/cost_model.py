@@ -233,7 +233,7 @@ class RosSolver:
             self.cancel, self.reuse)
 
     def minimum_time(self, problem):
-        # Unrefined (scheduling.build.unrefined), at the task's resolution.
+        # At the task's first rung alone (resolution.unrefined).
         return self._solve(Objective.TIME, None, None, 'minimum time (T1)',
                            problem.options.interior_control_points)
 

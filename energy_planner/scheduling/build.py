@@ -2,8 +2,9 @@
 (thesis 4.3.3).
 
     T₁  just above the minimum feasible time T_min: the time-optimal solve with the same
-        B-spline parameterization (without refinement: ``unrefined``) and every limit,
-        torque included (objective TIME), gives T_min, and T₁ = (1 + T1_MARGIN) T_min.
+        B-spline parameterization (without refinement: ``resolution.unrefined``) and
+        every limit, torque included (objective TIME), gives T_min, and
+        T₁ = (1 + T1_MARGIN) T_min.
         At T_min itself only the time-optimal motion is feasible: C* has a vertical
         tangent there (on P3 it drops by 29% within 0.2% of T_min) and no multipliers
         exist for the envelope theorem.
@@ -54,7 +55,7 @@ from energy_planner.scheduling.cost_model import (DEFAULT_VALUE_WEIGHT, CostMode
 from energy_planner.trajectory import resolution
 from energy_planner.trajectory.objective import Objective
 from energy_planner.trajectory.optimizer import plan
-from energy_planner.trajectory.problem import Duration, SolverOptions, TrajectoryProblem
+from energy_planner.trajectory.problem import Duration, TrajectoryProblem
 from energy_planner.trajectory.sensitivity import duration_slope
 
 DEFAULT_LONG_TIME_FACTOR = 3.0
@@ -253,17 +254,6 @@ def _long_times(problem, solver, t2: Solve, t_max_s, long_time_factor) -> tuple[
     return t3, solver.at_duration(problem, t_long, t3)
 
 
-def unrefined(options: SolverOptions) -> SolverOptions:
-    """``options`` without refinement: the minimum time T_min of a model whose plans
-    refine (``max_interior_control_points``) is that of their first rung. A finer rung
-    reaches a shorter time (the demo cell's task from home: 2.699 s at k = 2, 2.614 s
-    refined to k = 4), which the plans at T ≥ T₁ could not: each starts at the first
-    rung, and a refined plan whose first rung fails fails. So every sample and every
-    realization of the model has the time-optimal motion of its first rung, stretched, as
-    a feasible start."""
-    return dataclasses.replace(options, max_interior_control_points=0)
-
-
 class LocalSolver:
     """Solves with ``optimizer.plan``: in this process, or on the processes of ``pool``
     (a ``trajectory.solver_process.SolverPool``), which solves a sample's two starts at
@@ -293,9 +283,8 @@ class LocalSolver:
                      (trajectory.reduced, trajectory.durations))
 
     def minimum_time(self, problem):
-        timed = dataclasses.replace(problem, objective=Objective.TIME,
-                                    duration=Duration.free(),
-                                    options=unrefined(problem.options))
+        timed = dataclasses.replace(resolution.unrefined(problem), objective=Objective.TIME,
+                                    duration=Duration.free())
         return self._solve(timed, 'minimum time (T1)')
 
     def free_time(self, problem, warm=None):

@@ -18,6 +18,7 @@ import numpy as np
 from energy_planner.cell import Cell, ObjectArrival
 from energy_planner.scheduling.cell_plan import TaskPlan
 from energy_planner.scheduling.planning import Motion, Planner, PlanningFailed, TooShort
+from energy_planner.trajectory import resolution
 from energy_planner.trajectory.objective import Objective
 from energy_planner.trajectory.problem import Duration, TrajectoryProblem
 
@@ -112,8 +113,9 @@ class TaskRealizer:
 
     def _start(self, problem: TrajectoryProblem) -> Motion:
         """The motion a task's solve starts from where it has none of its own: the
-        time-optimal one, time-scaled (feasible, where the default initial guess of a
-        four-sector motion often is not); for the shared DC bus, the energy-loss optimum
+        time-optimal one (of the first rung where the task's plans refine:
+        ``resolution.unrefined``), time-scaled (feasible, where the default initial guess
+        of a four-sector motion often is not); for the shared DC bus, the energy-loss optimum
         started from it. A motion's shared-bus loss never exceeds its energy loss
         (max(Σ_j p_j, 0) ≤ Σ_j max(p_j, 0)), so that start is already as good as the
         energy-loss schedule's motion, where a four-sector shared-bus solve from the
@@ -122,8 +124,9 @@ class TaskRealizer:
         Raises:
             TooShort: the problem's given duration is below the time-optimal one.
         """
-        start = self.planner.plan(dataclasses.replace(problem, objective=Objective.TIME,
-                                                      duration=Duration.free()), None)
+        start = self.planner.plan(dataclasses.replace(
+            resolution.unrefined(problem), objective=Objective.TIME,
+            duration=Duration.free()), None)
         fastest = float(start.waypoint_times[-1])
         if problem.duration.value < fastest:
             raise TooShort(problem.duration.value, fastest)

@@ -246,7 +246,7 @@ class SolverPool:
         ``problem``."""
         budget = _SharedBudget(problem.options.time_budget_s)
         relay = _Relay(feedback, n_starts)
-        alone = _unrefined(problem)
+        alone = resolution.unrefined(problem)
         with ThreadPoolExecutor(n_starts, thread_name_prefix='plan-start') as threads:
             futures = [threads.submit(self._plan_one, alone, initial,
                                       relay.of(i) if feedback else None, cancel, budget, i)
@@ -258,7 +258,7 @@ class SolverPool:
                                  'canceled', 0.0, 0)
         return resolution.refined(
             problem, _cheapest(tried),
-            lambda rung, x: self._plan_one(_unrefined(rung), x, feedback, cancel),
+            lambda rung, x: self._plan_one(resolution.unrefined(rung), x, feedback, cancel),
             budget.started)
 
     def _plan_one(self, problem, initial, feedback, cancel,
@@ -346,12 +346,6 @@ def _without_plan(problem: TrajectoryProblem, status: Status, message: str, term
                       objective=problem.objective, solve_time_s=elapsed_s,
                       iterations=iterations, termination=termination, limits=None,
                       boundary_error=math.nan, robot=problem.robot)
-
-
-def _unrefined(problem: TrajectoryProblem) -> TrajectoryProblem:
-    """``problem`` without the ladder of refinement."""
-    return dataclasses.replace(problem, options=dataclasses.replace(
-        problem.options, max_interior_control_points=0))
 
 
 def _cheapest(results: list[PlanResult]) -> PlanResult:
