@@ -9,6 +9,7 @@ from energy_planner.trajectory import resolution
 from energy_planner.trajectory.objective import Objective
 from energy_planner.trajectory.optimizer import TrajectoryOptimizer, plan
 from energy_planner.trajectory.problem import Duration, SolverOptions, TrajectoryProblem, Waypoint
+from energy_planner.trajectory.result import Status
 from energy_planner.trajectory.sensitivity import duration_slope
 
 A = np.array([0.0, -1.8, 1.6, -1.4, -1.57, 0.0])
@@ -122,3 +123,22 @@ def test_the_solved_problem_of_a_refined_plan_is_its_rung_and_gives_its_duration
     coarse = plan(effort_problem(ur10))
     assert resolution.solved_problem(effort_problem(ur10), coarse).layout.size == \
         len(coarse.decision)
+
+
+def test_a_duration_that_only_a_finer_rung_keeps_is_planned_on_that_rung(ur10):
+    """A → B between the minimum times of k = 4 and of k = 2: the first rung finds no
+    trajectory, and the refined plan is the next rung's, within every limit."""
+    def problem(objective, duration, top):
+        return TrajectoryProblem(ur10, (Waypoint(A), Waypoint(B)), objective, duration,
+                                 SolverOptions(interior_control_points=2, quadrature_points=12,
+                                               max_interior_control_points=top))
+    fastest = [plan(problem(Objective.TIME, Duration.free(), top)).trajectory.duration
+               for top in (0, 4)]
+    assert fastest[1] < fastest[0]
+    between = Duration.given(0.5 * (fastest[0] + fastest[1]))
+    coarse = plan(problem(Objective.EFFORT, between, 0))
+    assert coarse.status is Status.INFEASIBLE
+    fine = plan(problem(Objective.EFFORT, between, 4))
+    assert fine.success, fine.message
+    assert fine.trajectory.spline.n_interior == 4 and fine.limits.within(1e-3)
+    assert fine.iterations > coarse.iterations

@@ -11,7 +11,9 @@ that grow k by at most MAX_RUNG_GROWTH each, evenly in log k,
 
 (5, 9, 16 from 5 to 16), solves at k₀, then at every next rung warm-started from the last
 plan by least squares on the same curve (``DecisionLayout.warm_start``), and stops where a
-rung improves the cost by less than ``refinement_tolerance`` (relative), or at k_max.
+rung improves the cost by less than ``refinement_tolerance`` (relative), or at k_max. A
+rung that finds no trajectory (a given duration that only a finer rung can keep) hands
+on to the next, which starts afresh.
 Every rung keeps at least 2k + 4 Gauss–Legendre points (two per knot span and more), and
 the plan returned is the cheapest that held every limit.
 """
@@ -23,7 +25,7 @@ import time
 from typing import Callable
 
 from energy_planner.trajectory.problem import TrajectoryProblem
-from energy_planner.trajectory.result import PlanResult
+from energy_planner.trajectory.result import PlanResult, Status
 
 # The most a rung multiplies k by. Measured on the reference problems and our own refined
 # from 5 to 16 (bench/optimality.py's plans), against k_{i+1} = k_i + ⌈k_i / 2⌉ (5, 8, 12,
@@ -92,35 +94,43 @@ def refined(problem: TrajectoryProblem, first: PlanResult,
             started: float) -> PlanResult:
     """The plan of ``problem`` refined from its first plan ``first`` along the ladder.
 
+    Where a rung finds no trajectory within the limits (INFEASIBLE: a given duration
+    below the rung's minimum time, which a finer rung reaches), the next rung is planned
+    from its own starts, as the problem posed at that resolution would be.
+
     Args:
-        plan_at: Plans a problem from an initial decision vector.
+        plan_at: Plans a problem from an initial decision vector (None: its own starts).
         started: ``time.monotonic()`` when the first plan began: every rung shares the
             problem's time budget.
 
     Returns:
-        The cheapest successful plan of the rungs solved (``first`` where it did not
-        succeed or the ladder has one rung), with the evaluations and solve time of all
-        and the start of ``first``.
+        The cheapest successful plan of the rungs solved (``first`` where the ladder has
+        one rung; the last rung's result where none succeeded), with the evaluations and
+        solve time of all and the start of ``first``.
     """
     options = problem.options
     best, iterations = first, first.iterations
-    if first.success:
-        for k in ladder(options.interior_control_points,
-                        options.max_interior_control_points)[1:]:
-            left = options.time_budget_s - (time.monotonic() - started)
-            if left <= 0:
-                break
-            rung = at_rung(problem, k, left)
-            trajectory = best.trajectory
-            result = plan_at(rung, rung.layout.warm_start(trajectory.reduced,
-                                                          trajectory.durations))
-            iterations += result.iterations
-            if not result.success:
-                break
-            improvement = (best.cost - result.cost) / abs(best.cost)
-            if result.cost < best.cost:
-                best = result
-            if improvement < options.refinement_tolerance:
-                break
+    for k in ladder(options.interior_control_points, options.max_interior_control_points)[1:]:
+        left = options.time_budget_s - (time.monotonic() - started)
+        if left <= 0 or not (best.success or best.status is Status.INFEASIBLE):
+            break
+        rung = at_rung(problem, k, left)
+        if not best.success:
+            # No trajectory at the coarser rung (a given duration below its minimum
+            # time, which a finer rung reaches): this rung from its own starts.
+            best = plan_at(rung, None)
+            iterations += best.iterations
+            continue
+        trajectory = best.trajectory
+        result = plan_at(rung, rung.layout.warm_start(trajectory.reduced,
+                                                      trajectory.durations))
+        iterations += result.iterations
+        if not result.success:
+            break
+        improvement = (best.cost - result.cost) / abs(best.cost)
+        if result.cost < best.cost:
+            best = result
+        if improvement < options.refinement_tolerance:
+            break
     return dataclasses.replace(best, iterations=iterations, start=first.start,
                                solve_time_s=time.monotonic() - started)
