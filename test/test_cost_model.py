@@ -330,9 +330,9 @@ def test_local_build_on_a_real_task(ur10):
 
 def test_a_build_whose_plans_refine_has_the_minimum_time_of_their_first_rung(ur10):
     """Refined to k = 4, the minimum time is shorter than at k = 2, where a refined plan
-    begins: at 1.01 of that time the first rung finds no trajectory and the build failed.
-    Its T_min is the first rung's, and refinement lowers every sample below the same
-    build's unrefined C*."""
+    begins and, at 1.01 of that time, finds no trajectory (the build failed so). Its
+    T_min is the first rung's, and refinement lowers the samples below the same build's
+    unrefined C*."""
     coarse = dataclasses.replace(SMALL, interior_control_points=2)
     problem = TrajectoryProblem(ur10, (Waypoint(A), Waypoint(B)), Objective.ENERGY_LOSS,
                                 options=dataclasses.replace(coarse,
