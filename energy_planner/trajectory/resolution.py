@@ -56,14 +56,17 @@ def at_rung(problem: TrajectoryProblem, k: int, budget_s: float) -> TrajectoryPr
 
 
 def unrefined(problem: TrajectoryProblem) -> TrajectoryProblem:
-    """``problem`` without the ladder: one plan at its own resolution. So are planned the
-    time-optimal motions that refined plans start from, a cost model's T_min
-    (``scheduling.build``) and a cell task's first start (``scheduling.realize``): a
-    finer rung reaches a shorter time (the demo cell's task from home: 2.699 s at k = 2,
-    2.614 s refined to k = 4), but below its own minimum time the first rung, where
-    every refined plan begins, finds no trajectory and spends its iterations before the
-    next rung takes over (``refined``). The first rung's time-optimal motion, stretched, is a feasible
-    start on the first rung's own splines of every plan at T ≥ T_min."""
+    """``problem`` without the ladder: one plan at its own resolution.
+
+    So is planned the time-optimal motion that refined plans start from: a cost model's
+    T_min (``scheduling.build``) and a cell task's first start (``scheduling.realize``).
+    A finer rung reaches a shorter time (the demo cell's task from home: 2.699 s at
+    k = 2, 2.614 s refined to k = 4), but every refined plan begins at the first rung,
+    which finds no trajectory below its own minimum time and spends its iterations before
+    the next rung takes over (``refined``). The first rung's time-optimal motion,
+    stretched, is a feasible start of every plan at T ≥ T_min on the first rung's own
+    splines.
+    """
     return dataclasses.replace(problem, options=dataclasses.replace(
         problem.options, max_interior_control_points=0))
 
