@@ -57,9 +57,9 @@ def add_solver_arguments(parser: argparse.ArgumentParser, budget_help: str) -> N
                              '(default %(default)s)')
     parser.add_argument('--max-control-points', type=int,
                         default=defaults.max_interior_control_points, metavar='K',
-                        help='refine the splines up to K control points while the cost '
-                             'falls by 1%% or more per step (default %(default)s: no '
-                             'refinement)')
+                        help=f'refine the splines up to K control points while the cost '
+                             f'falls by {100 * defaults.refinement_tolerance:g}%% or more per '
+                             f'step (default %(default)s: no refinement)')
     parser.add_argument('--quadrature-points', type=int, default=defaults.quadrature_points,
                         metavar='N', help='Gauss-Legendre points per sector '
                                           '(default %(default)s)')
