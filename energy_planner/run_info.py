@@ -117,7 +117,6 @@ def machine_line(info: dict) -> str:
     return line + '.'
 
 
-
 def commit(directory: str | Path = '.') -> str:
     """The short hash of the checkout ``directory`` is in, with ``+changes`` when its work
     tree differs from it; ``unknown`` outside a git checkout."""
