@@ -109,6 +109,7 @@ def test_zero_options_take_the_node_defaults(ur10):
     msg = conversions.problem_to_msg(TrajectoryProblem(ur10, (Waypoint(A), Waypoint(B)),
                                                        duration=Duration.given(2.0)))
     msg.options.interior_control_points = 0
+    msg.options.max_interior_control_points = 0
     msg.options.quadrature_points = 0
     msg.options.time_budget_s = 0.0
     defaults = conversions.RequestDefaults(SolverOptions(interior_control_points=7,
@@ -120,6 +121,48 @@ def test_zero_options_take_the_node_defaults(ur10):
     assert request.problem.options.time_budget_s == 3.0
     assert request.sample_period_s == 0.05
 
+
+
+def test_a_node_default_refinement_is_what_a_request_leaves_open(ur10):
+    """A node that refines by default (``max_interior_control_points:=8``) refines the
+    requests that leave the refinement at 0, up to 8; a request that already has 8 or
+    more control points, or that says none (its own control points), is planned as it
+    is; one below its control points is refused."""
+    refining = conversions.RequestDefaults(SolverOptions(max_interior_control_points=8))
+    msg = conversions.problem_to_msg(TrajectoryProblem(ur10, (Waypoint(A), Waypoint(B)),
+                                                       duration=Duration.given(2.0)))
+
+    def refinement(interior, requested):
+        msg.options.interior_control_points = interior
+        msg.options.max_interior_control_points = requested
+        return conversions.plan_request_from_msg(msg, {'ur10': ur10}, refining) \
+            .problem.options.max_interior_control_points
+
+    assert refinement(3, 0) == 8
+    assert refinement(10, 0) == 0 and refinement(8, 0) == 0
+    assert refinement(5, 5) == 0 and refinement(5, 12) == 12
+    with pytest.raises(InvalidRequestError, match='options.max_interior_control_points'):
+        refinement(5, 4)
+
+
+def test_a_problem_without_refinement_stays_so_through_a_refining_node(ur10):
+    """What a cell's planning section says (no refinement unless it asks) holds over ROS
+    as in process: its task messages, and the cost-model solves sent from them, are not
+    refined by a node whose default refines, and a refining task keeps its own top."""
+    refining = conversions.RequestDefaults(SolverOptions(max_interior_control_points=8))
+    for top in (0, 6):
+        problem = TrajectoryProblem(ur10, (Waypoint(A), Waypoint(B)), Objective.ENERGY_LOSS,
+                                    Duration.free(), SolverOptions(
+                                        interior_control_points=2,
+                                        max_interior_control_points=top))
+        task = conversions.task_plan_msg(problem, 0.02, None)
+        solve = conversions.build_solve_msg(conversions.cost_model_goal(problem, 'a').problem,
+                                            Objective.ENERGY_LOSS, 3.0, None)
+        for msg in (task, solve):
+            options = conversions.plan_request_from_msg(msg, {'ur10': ur10},
+                                                        refining).problem.options
+            assert options.max_interior_control_points == top
+            assert options.interior_control_points == 2
 
 # --- the cell's and the cost-model builds' messages -------------------------------------
 

@@ -352,14 +352,16 @@ def _options_from_msg(msg, defaults: RequestDefaults) -> tuple[SolverOptions, fl
             raise InvalidRequestError(f'options.{field}', f'must be finite and >= 0, got {value}')
     if msg.collisions not in _COLLISIONS:
         raise InvalidRequestError('options.collisions', f'unknown value {msg.collisions}')
+    interior = msg.interior_control_points or base.interior_control_points
     with _prefixed('options'):
         options = dataclasses.replace(
             base,
-            interior_control_points=msg.interior_control_points or base.interior_control_points,
+            interior_control_points=interior,
             quadrature_points=msg.quadrature_points or base.quadrature_points,
             hull_refinement=msg.hull_refinement or base.hull_refinement,
-            max_interior_control_points=msg.max_interior_control_points
-            or base.max_interior_control_points,
+            max_interior_control_points=_refinement(msg.max_interior_control_points,
+                                                    base.max_interior_control_points,
+                                                    interior),
             refinement_tolerance=msg.refinement_tolerance or base.refinement_tolerance,
             time_budget_s=msg.time_budget_s or base.time_budget_s,
             check_collisions=_COLLISIONS[msg.collisions]
@@ -370,6 +372,17 @@ def _options_from_msg(msg, defaults: RequestDefaults) -> tuple[SolverOptions, fl
 
 _COLLISIONS = {PlanOptionsMsg.COLLISIONS_DEFAULT: None, PlanOptionsMsg.COLLISIONS_ON: True,
                PlanOptionsMsg.COLLISIONS_OFF: False}
+
+
+def _refinement(requested: int, default: int, interior: int) -> int:
+    """``SolverOptions.max_interior_control_points`` of a request with ``interior``
+    control points: the message's ``requested`` (0: the node's ``default``), 0 (none)
+    where that is ``interior`` itself, or where the default does not exceed it (the
+    default refines plans up to a resolution this one already has). A value below
+    ``interior`` that the message gives is left for ``SolverOptions`` to refuse."""
+    if requested == 0:
+        return default if default > interior else 0
+    return 0 if requested == interior else requested
 
 
 def problem_to_msg(problem: TrajectoryProblem, robot_id: str | None = None) -> ProblemMsg:
@@ -407,7 +420,9 @@ def problem_to_msg(problem: TrajectoryProblem, robot_id: str | None = None) -> P
     msg.options.interior_control_points = options.interior_control_points
     msg.options.quadrature_points = options.quadrature_points
     msg.options.hull_refinement = options.hull_refinement
-    msg.options.max_interior_control_points = options.max_interior_control_points
+    # No refinement as the message says it (0 there is the node's default).
+    msg.options.max_interior_control_points = options.max_interior_control_points or \
+        options.interior_control_points
     msg.options.refinement_tolerance = float(options.refinement_tolerance)
     msg.options.time_budget_s = float(options.time_budget_s)
     msg.options.collisions = PlanOptionsMsg.COLLISIONS_ON if options.check_collisions else \
