@@ -10,6 +10,7 @@ from energy_planner_msgs.msg import ErrorCode, TrajectoryProblem as ProblemMsg, 
 from energy_planner.errors import InfeasibleError, InvalidRequestError, UnknownRobotError
 from energy_planner.nodes import conversions
 from energy_planner.robot import Payload
+from energy_planner.scheduling.task import cache_key
 from energy_planner.trajectory import evaluate, resolution
 from energy_planner.trajectory.objective import Objective
 from energy_planner.trajectory.problem import Duration, SolverOptions, TrajectoryProblem, Waypoint
@@ -214,6 +215,29 @@ def test_a_build_solve_asks_for_what_the_builder_reads(ur10):
     back = conversions.cost_model_task_from_msg(sent, {'ur10': ur10}, DEFAULTS, 'problem')
     assert back.duration == Duration.free() and back.objective is Objective.ENERGY_LOSS
 
+
+def test_a_cost_model_solve_plans_what_its_model_is_keyed_by(ur10):
+    """A BuildCostModel goal that leaves its options at 0 is keyed by the cost_model
+    node's defaults (``cache_key``); the solves the node sends carry them, so that a
+    worker started with other defaults plans the task the key names."""
+    goal = conversions.problem_to_msg(TrajectoryProblem(
+        ur10, (Waypoint(A), Waypoint(B)), Objective.ENERGY_LOSS, Duration.free()))
+    for field in ('interior_control_points', 'quadrature_points', 'hull_refinement',
+                  'max_interior_control_points'):
+        setattr(goal.options, field, 0)
+    goal.options.refinement_tolerance = goal.options.collision_margin_m = 0.0
+    goal.options.collisions = goal.options.COLLISIONS_DEFAULT
+    task = conversions.cost_model_task_from_msg(goal, {'ur10': ur10}, DEFAULTS, 'problem')
+    worker = conversions.RequestDefaults(SolverOptions(
+        interior_control_points=8, quadrature_points=40, hull_refinement=2,
+        max_interior_control_points=12, refinement_tolerance=0.05, check_collisions=False,
+        collision_margin_m=0.05))
+    sent = conversions.build_solve_msg(conversions.with_plan_options(goal, task.options),
+                                       Objective.ENERGY_LOSS, 3.0, None)
+    planned = conversions.plan_request_from_msg(sent, {'ur10': ur10}, worker).problem
+    assert cache_key(planned) == cache_key(task)
+    # The goal itself is left as it was.
+    assert goal.options.interior_control_points == 0
 
 def test_a_plan_message_carries_the_b_spline_its_trajectory_samples(ur10):
     """A consumer that rebuilds the B-spline from the message alone (its knots, reduced

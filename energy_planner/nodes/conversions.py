@@ -416,24 +416,39 @@ def problem_to_msg(problem: TrajectoryProblem, robot_id: str | None = None) -> P
         w.time_given = wp.time is not None
         w.time_s = float(wp.time or 0.0)
         msg.waypoints.append(w)
-    options = problem.options
-    msg.options.interior_control_points = options.interior_control_points
-    msg.options.quadrature_points = options.quadrature_points
-    msg.options.hull_refinement = options.hull_refinement
-    # No refinement as the message says it (0 there is the node's default).
-    msg.options.max_interior_control_points = options.max_interior_control_points or \
-        options.interior_control_points
-    msg.options.refinement_tolerance = float(options.refinement_tolerance)
-    msg.options.time_budget_s = float(options.time_budget_s)
-    msg.options.collisions = PlanOptionsMsg.COLLISIONS_ON if options.check_collisions else \
-        PlanOptionsMsg.COLLISIONS_OFF
-    msg.options.collision_margin_m = float(options.collision_margin_m)
+    _write_plan_options(msg.options, problem.options)
+    msg.options.time_budget_s = float(problem.options.time_budget_s)
     robot = problem.robot
     to_base = robot.base_pose.inverse()
     cell = robot.collision.obstacles if robot.collision is not None else ()
     msg.obstacles = [obstacle_to_msg(dataclasses.replace(o, pose=to_base * o.pose))
                      for o in tuple(cell) + tuple(problem.obstacles)]
     return msg
+
+
+def _write_plan_options(msg: PlanOptionsMsg, options: SolverOptions) -> None:
+    """Write the options that shape a plan (those of ``scheduling.task.cache_key`` that
+    the message carries) into ``msg``, none left at 0 for a receiving node's default."""
+    msg.interior_control_points = options.interior_control_points
+    msg.quadrature_points = options.quadrature_points
+    msg.hull_refinement = options.hull_refinement
+    # No refinement as the message says it (0 there is the node's default).
+    msg.max_interior_control_points = options.max_interior_control_points or \
+        options.interior_control_points
+    msg.refinement_tolerance = float(options.refinement_tolerance)
+    msg.collisions = PlanOptionsMsg.COLLISIONS_ON if options.check_collisions else \
+        PlanOptionsMsg.COLLISIONS_OFF
+    msg.collision_margin_m = float(options.collision_margin_m)
+
+
+def with_plan_options(msg: ProblemMsg, options: SolverOptions) -> ProblemMsg:
+    """A copy of the problem message ``msg`` with the plan-shaping ``options`` written
+    out (``_write_plan_options``): the cost_model node keys a model by the options it
+    read the goal with, its own defaults for the zeros, and sends its workers this, so
+    that they plan what the key says whatever their own defaults."""
+    out = copy.deepcopy(msg)
+    _write_plan_options(out.options, options)
+    return out
 
 
 def duration_msg(seconds: float) -> DurationMsg:

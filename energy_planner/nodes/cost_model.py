@@ -401,8 +401,10 @@ class CostModelNode(Node):
                     cost=float(p.cost), progress=p.fraction))
 
             started = time.monotonic()
-            solver = RosSolver(self.pool, goal.problem, lambda: goal_handle.is_cancel_requested,
-                               self.shared, reuse=not goal.rebuild)
+            solver = RosSolver(self.pool, conversions.with_plan_options(goal.problem,
+                                                                        problem.options),
+                               lambda: goal_handle.is_cancel_requested, self.shared,
+                               reuse=not goal.rebuild)
             model = build_cost_model(problem, solver, t_max_s=goal.t_max_s or None,
                                      long_time_factor=self.long_time_factor,
                                      value_weight=goal.value_weight or self.value_weight,
