@@ -34,13 +34,15 @@ def test_problem_round_trip(ur10, objective, duration):
                 Waypoint(B, acceleration=0.5 * np.ones(6))),
         objective, duration, SolverOptions(interior_control_points=5, quadrature_points=17,
                                            max_interior_control_points=9,
-                                           refinement_tolerance=0.02))
+                                           refinement_tolerance=0.02, starts=2,
+                                           solver='slsqp'))
     msg = conversions.problem_to_msg(problem)
     back = conversions.plan_request_from_msg(msg, {'ur10': ur10}, DEFAULTS).problem
     assert back.objective is objective and back.duration == duration
     assert back.options.interior_control_points == 5 and back.options.quadrature_points == 17
     assert back.options.max_interior_control_points == 9
     assert back.options.refinement_tolerance == 0.02
+    assert back.options.starts == 2 and back.options.solver == 'slsqp'
     assert back.robot.model_hash == robot.model_hash
     for mine, theirs in zip(problem.waypoints, back.waypoints):
         for field in ('position', 'velocity', 'acceleration', 'position_guess'):
@@ -113,15 +115,18 @@ def test_zero_options_take_the_node_defaults(ur10):
     msg.options.max_interior_control_points = 0
     msg.options.quadrature_points = 0
     msg.options.time_budget_s = 0.0
+    msg.options.starts, msg.options.solver = 0, ''
     defaults = conversions.RequestDefaults(SolverOptions(interior_control_points=7,
                                                          quadrature_points=11,
-                                                         time_budget_s=3.0), 0.05)
+                                                         time_budget_s=3.0, starts=2,
+                                                         solver='slsqp'), 0.05)
     request = conversions.plan_request_from_msg(msg, {'ur10': ur10}, defaults)
     assert request.problem.options.interior_control_points == 7
     assert request.problem.options.quadrature_points == 11
     assert request.problem.options.time_budget_s == 3.0
+    assert request.problem.options.starts == 2
+    assert request.problem.options.solver == 'slsqp'
     assert request.sample_period_s == 0.05
-
 
 
 def test_a_node_default_refinement_is_what_a_request_leaves_open(ur10):
@@ -231,7 +236,7 @@ def test_a_cost_model_solve_plans_what_its_model_is_keyed_by(ur10):
     worker = conversions.RequestDefaults(SolverOptions(
         interior_control_points=8, quadrature_points=40, hull_refinement=2,
         max_interior_control_points=12, refinement_tolerance=0.05, check_collisions=False,
-        collision_margin_m=0.05))
+        collision_margin_m=0.05, starts=3, solver='slsqp'))
     sent = conversions.build_solve_msg(conversions.with_plan_options(goal, task.options),
                                        Objective.ENERGY_LOSS, 3.0, None)
     planned = conversions.plan_request_from_msg(sent, {'ur10': ur10}, worker).problem

@@ -363,6 +363,8 @@ def _options_from_msg(msg, defaults: RequestDefaults) -> tuple[SolverOptions, fl
                                                     base.max_interior_control_points,
                                                     interior),
             refinement_tolerance=msg.refinement_tolerance or base.refinement_tolerance,
+            starts=msg.starts or base.starts,
+            solver=msg.solver or base.solver,
             time_budget_s=msg.time_budget_s or base.time_budget_s,
             check_collisions=_COLLISIONS[msg.collisions]
             if msg.collisions != PlanOptionsMsg.COLLISIONS_DEFAULT else base.check_collisions,
@@ -436,6 +438,8 @@ def _write_plan_options(msg: PlanOptionsMsg, options: SolverOptions) -> None:
     msg.max_interior_control_points = options.max_interior_control_points or \
         options.interior_control_points
     msg.refinement_tolerance = float(options.refinement_tolerance)
+    msg.starts = options.starts
+    msg.solver = options.solver
     msg.collisions = PlanOptionsMsg.COLLISIONS_ON if options.check_collisions else \
         PlanOptionsMsg.COLLISIONS_OFF
     msg.collision_margin_m = float(options.collision_margin_m)

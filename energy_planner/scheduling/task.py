@@ -59,6 +59,7 @@ def cache_key(problem: TrajectoryProblem) -> str:
                 'quadrature_points': options.quadrature_points,
                 'smoothing_w': problem.smoothing_w, 'hull_refinement': options.hull_refinement,
                 'collision_margin_m': options.collision_margin_m
-                if problem.checks_collisions else None, 'solver': options.solver}
+                if problem.checks_collisions else None, 'solver': options.solver,
+                'starts': options.starts}
     return '/'.join((problem.robot.model_hash, task_hash(problem), problem.objective.value,
                      _digest(settings)))

@@ -168,8 +168,8 @@ class SolverOptions:
         if self.smoothing_w is not None and not (np.isfinite(self.smoothing_w) and
                                                  self.smoothing_w > 0):
             raise InvalidRequestError('options.smoothing_w', 'must be > 0')
-        if self.starts < 1:
-            raise InvalidRequestError('options.starts', 'must be >= 1')
+        if not 1 <= self.starts <= 64:
+            raise InvalidRequestError('options.starts', 'must be in 1..64')
         if not 1 <= self.hull_refinement <= 32:
             raise InvalidRequestError('options.hull_refinement', 'must be in 1..32')
         if not isinstance(self.check_collisions, bool):

@@ -8,6 +8,8 @@ uint32 max_interior_control_points  # refine the splines up to this k while the 
 float64 refinement_tolerance     # relative cost improvement per refinement that goes on
 float64 sample_period_s          # period of the returned JointTrajectory points [s]
 float64 time_budget_s            # wall-clock budget of the solve [s]
+uint32 starts                    # initial guesses tried per plan
+string solver                    # "sqp" (energy_planner's) or "slsqp" (NLopt's); "": the node's
 bool skip_baseline               # do not compute the Ruckig time-optimal baseline
 bool compute_duration_slope      # fill TrajectoryPlan.duration_slope (given durations)
 
