@@ -35,7 +35,8 @@ def test_problem_round_trip(ur10, objective, duration):
         objective, duration, SolverOptions(interior_control_points=5, quadrature_points=17,
                                            max_interior_control_points=9,
                                            refinement_tolerance=0.02, starts=2,
-                                           solver='slsqp'))
+                                           solver='slsqp', knot_placement='uniform',
+                                           smoothing_w=0.7))
     msg = conversions.problem_to_msg(problem)
     back = conversions.plan_request_from_msg(msg, {'ur10': ur10}, DEFAULTS).problem
     assert back.objective is objective and back.duration == duration
@@ -43,6 +44,7 @@ def test_problem_round_trip(ur10, objective, duration):
     assert back.options.max_interior_control_points == 9
     assert back.options.refinement_tolerance == 0.02
     assert back.options.starts == 2 and back.options.solver == 'slsqp'
+    assert back.options.knot_placement == 'uniform' and back.options.smoothing_w == 0.7
     assert back.robot.model_hash == robot.model_hash
     for mine, theirs in zip(problem.waypoints, back.waypoints):
         for field in ('position', 'velocity', 'acceleration', 'position_guess'):
@@ -236,7 +238,8 @@ def test_a_cost_model_solve_plans_what_its_model_is_keyed_by(ur10):
     worker = conversions.RequestDefaults(SolverOptions(
         interior_control_points=8, quadrature_points=40, hull_refinement=2,
         max_interior_control_points=12, refinement_tolerance=0.05, check_collisions=False,
-        collision_margin_m=0.05, starts=3, solver='slsqp'))
+        collision_margin_m=0.05, starts=3, solver='slsqp', knot_placement='uniform',
+        smoothing_w=2.0))
     sent = conversions.build_solve_msg(conversions.with_plan_options(goal, task.options),
                                        Objective.ENERGY_LOSS, 3.0, None)
     planned = conversions.plan_request_from_msg(sent, {'ur10': ur10}, worker).problem

@@ -513,16 +513,18 @@ def d_payload_absurd(draw, msg):
 def d_options(draw, msg):
     options = msg.options
     name = draw(st.sampled_from(['interior_control_points', 'quadrature_points', 'starts',
-                                 'solver', 'time_budget_s', 'sample_period_s']))
+                                 'solver', 'knot_placement', 'time_budget_s',
+                                 'sample_period_s', 'smoothing_w']))
     if name == 'interior_control_points':
         options.interior_control_points = draw(st.integers(65, 2 ** 32 - 1))
     elif name == 'quadrature_points':
         options.quadrature_points = draw(st.sampled_from([1, 201, 10 ** 6, 2 ** 32 - 1]))
     elif name == 'starts':
         options.starts = draw(st.integers(65, 2 ** 32 - 1))
-    elif name == 'solver':
-        options.solver = draw(st.text(st.characters(min_codepoint=32, max_codepoint=126),
-                                         min_size=1).filter(lambda s: s not in ('sqp', 'slsqp')))
+    elif name in ('solver', 'knot_placement'):
+        known = ('sqp', 'slsqp', 'chebyshev-lobatto', 'uniform')
+        setattr(options, name, draw(st.text(st.characters(min_codepoint=32, max_codepoint=126),
+                                            min_size=1).filter(lambda s: s not in known)))
     else:
         setattr(options, name, _bad_float(draw, allow_zero=False))
     return Expect(f'bad options.{name}', {INVALID}, [f'problem.options.{name}'])

@@ -41,7 +41,10 @@ robots:
     place: [1.60, 1.40, 0.30]
 
 # The optimizations of the cell's tasks (four sectors each): a coarser discretization
-# than the single-motion default keeps one solve to seconds.
+# than the single-motion default keeps one solve to seconds. Any field of SolverOptions
+# (energy_planner/trajectory/problem.py; solver, starts, max_interior_control_points,
+# ...); the cell's tasks and cost models are planned with these, whatever defaults the
+# trajectory_service nodes were started with.
 planning:
   interior_control_points: 2
   quadrature_points: 8

@@ -346,7 +346,7 @@ def _positive(value: float, field: str) -> float:
 def _options_from_msg(msg, defaults: RequestDefaults) -> tuple[SolverOptions, float]:
     base = defaults.options
     for field in ('sample_period_s', 'time_budget_s', 'collision_margin_m',
-                  'refinement_tolerance'):
+                  'refinement_tolerance', 'smoothing_w'):
         value = getattr(msg, field)
         if not math.isfinite(value) or value < 0:
             raise InvalidRequestError(f'options.{field}', f'must be finite and >= 0, got {value}')
@@ -365,6 +365,8 @@ def _options_from_msg(msg, defaults: RequestDefaults) -> tuple[SolverOptions, fl
             refinement_tolerance=msg.refinement_tolerance or base.refinement_tolerance,
             starts=msg.starts or base.starts,
             solver=msg.solver or base.solver,
+            knot_placement=msg.knot_placement or base.knot_placement,
+            smoothing_w=msg.smoothing_w or None,      # 0: the objective's own ε
             time_budget_s=msg.time_budget_s or base.time_budget_s,
             check_collisions=_COLLISIONS[msg.collisions]
             if msg.collisions != PlanOptionsMsg.COLLISIONS_DEFAULT else base.check_collisions,
@@ -429,8 +431,9 @@ def problem_to_msg(problem: TrajectoryProblem, robot_id: str | None = None) -> P
 
 
 def _write_plan_options(msg: PlanOptionsMsg, options: SolverOptions) -> None:
-    """Write the options that shape a plan (those of ``scheduling.task.cache_key`` that
-    the message carries) into ``msg``, none left at 0 for a receiving node's default."""
+    """Write the options that shape a plan (those of ``scheduling.task.cache_key``)
+    into ``msg``, none left at 0 for a receiving node's default (a smoothing ε of 0 is
+    the objective's own, as in ``SolverOptions``)."""
     msg.interior_control_points = options.interior_control_points
     msg.quadrature_points = options.quadrature_points
     msg.hull_refinement = options.hull_refinement
@@ -440,6 +443,8 @@ def _write_plan_options(msg: PlanOptionsMsg, options: SolverOptions) -> None:
     msg.refinement_tolerance = float(options.refinement_tolerance)
     msg.starts = options.starts
     msg.solver = options.solver
+    msg.knot_placement = options.knot_placement
+    msg.smoothing_w = float(options.smoothing_w or 0.0)
     msg.collisions = PlanOptionsMsg.COLLISIONS_ON if options.check_collisions else \
         PlanOptionsMsg.COLLISIONS_OFF
     msg.collision_margin_m = float(options.collision_margin_m)

@@ -10,6 +10,8 @@ float64 sample_period_s          # period of the returned JointTrajectory points
 float64 time_budget_s            # wall-clock budget of the solve [s]
 uint32 starts                    # initial guesses tried per plan
 string solver                    # "sqp" (energy_planner's) or "slsqp" (NLopt's); "": the node's
+string knot_placement            # "chebyshev-lobatto" or "uniform"; "": the node's
+float64 smoothing_w              # epsilon of the energy-loss integrands' smooth max [W]; 0: the objective's
 bool skip_baseline               # do not compute the Ruckig time-optimal baseline
 bool compute_duration_slope      # fill TrajectoryPlan.duration_slope (given durations)
 
