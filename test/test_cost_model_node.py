@@ -13,7 +13,7 @@ from energy_planner.nodes import conversions
 from energy_planner.nodes import qos
 from energy_planner.nodes.cost_model import CostModelNode
 from energy_planner.nodes.trajectory_service import TrajectoryServiceNode
-from energy_planner.scheduling.build import INTERMEDIATE_STAGE
+from energy_planner.scheduling.build import INTERMEDIATE_STAGE, LocalSolver, build_cost_model
 from rostools import call, ros_session, spin_until_done
 
 A = [0.0, -1.8, 1.6, -1.4, -1.57, 0.0]
@@ -25,6 +25,9 @@ def task(**fields):
     msg.waypoints = [Waypoint(positions=A), Waypoint(positions=B)]
     msg.options.interior_control_points = 3
     msg.options.quadrature_points = 12
+    # The node's mechanics, without clearance (clearance over ROS:
+    # test_collision_conversions, test_cell_nodes).
+    msg.options.collisions = msg.options.COLLISIONS_OFF
     for name, value in fields.items():
         setattr(msg, name, value)
     return msg
@@ -35,10 +38,10 @@ def session(tmp_path_factory):
     cache = tmp_path_factory.mktemp('cache') / 'models.sqlite'
 
     def worker(context):
-        # The node's mechanics, without clearance (clearance over ROS:
-        # test_collision_conversions, test_cell_nodes).
+        # Defaults of its own, which a build's solves do not take (the cost_model node's
+        # are its key's).
         return TrajectoryServiceNode(context=context, parameter_overrides=[
-            Parameter('time_budget_s', value=30.0), Parameter('check_collisions', value=False)])
+            Parameter('time_budget_s', value=30.0), Parameter('quadrature_points', value=20)])
 
     def cost_model(context):
         return CostModelNode(context=context,
@@ -102,6 +105,24 @@ def test_build_feeds_back_every_stage_caches_and_publishes(session):
         executor.spin_once(timeout_sec=0.1)
         deadline -= 1
     assert published and published[-1].key == model.key
+
+
+def test_a_build_plans_the_task_its_key_names_whatever_the_workers_defaults(session, ur10):
+    """A goal that leaves its quadrature to the default is keyed by the cost_model
+    node's (SolverOptions': 30 points), not the worker's (20): the model is the one
+    built in process from the task its key names."""
+    goal = task()
+    goal.options.quadrature_points = 0
+    answer, _ = build(session, BuildCostModel.Goal(task_id='defaults', problem=goal))
+    assert answer.success, answer.message
+    problem = conversions.cost_model_task_from_msg(goal, {'ur10': ur10},
+                                                   conversions.RequestDefaults(), 'problem')
+    assert problem.options.quadrature_points == 30
+    expected = build_cost_model(problem, LocalSolver())
+    np.testing.assert_allclose(answer.model.sample_times_s,
+                               [s.time_s for s in expected.samples], rtol=1e-9)
+    np.testing.assert_allclose(answer.model.sample_costs,
+                               [s.cost for s in expected.samples], rtol=1e-9)
 
 
 def test_an_unbuilt_model_is_not_built(session):
