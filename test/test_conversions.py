@@ -233,6 +233,8 @@ def test_a_cost_model_solve_plans_what_its_model_is_keyed_by(ur10):
                   'max_interior_control_points'):
         setattr(goal.options, field, 0)
     goal.options.refinement_tolerance = goal.options.collision_margin_m = 0.0
+    goal.options.smoothing_w, goal.options.starts = 0.0, 0
+    goal.options.solver = goal.options.knot_placement = ''
     goal.options.collisions = goal.options.COLLISIONS_DEFAULT
     task = conversions.cost_model_task_from_msg(goal, {'ur10': ur10}, DEFAULTS, 'problem')
     worker = conversions.RequestDefaults(SolverOptions(
