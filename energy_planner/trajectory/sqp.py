@@ -66,15 +66,15 @@ ELASTIC_MARGIN = 0.1
 MIN_STEP_BOUND = 1e-4
 # Rows further than this from their limit (as ratio − 1) stay out of the QP subproblem.
 # Where a full step breaks such a row, the line search cuts the step and Δ with it (P5
-# refined to k = 16: every cut of its last rung). Measured against this, interleaved on
-# the solvers benchmark's plans, P1–P6 refined and the own problems refined (least CPU
-# time of 3): keeping the hull rows a full step broke in every later subproblem, P5
-# refined −27 %, O5 refined +43 %, all +5 %; the same with Δ kept after such a cut, P5
-# refined −30 %, P6 +39 %, all +2 %; every row within 1.0 in a run's first subproblem,
-# P5 refined −20 %, P3 refined +49 %, all +11 %; refinement rungs started at Δ = 0.1,
-# the refined plans +23 %. The refined effort plans gain from the first three, most
-# energy-loss plans lose (their Δ is also the trust region of the quasi-Newton part
-# of B).
+# refined to k = 16: every cut of its last rung). Measured against this by
+# ``bench/ab.py``, interleaved on the solvers benchmark's plans, P1–P6 refined and the
+# own problems refined (least CPU time of 3): keeping the hull rows a full step broke in
+# every later subproblem, P5 refined −27 %, O5 refined +43 %, all +5 %; the same with Δ
+# kept after such a cut, P5 refined −30 %, P6 +39 %, all +2 %; every row within 1.0 in a
+# run's first subproblem, P5 refined −20 %, P3 refined +49 %, all +11 %; refinement rungs
+# started at Δ = 0.1, the refined plans +23 %. The refined effort plans gain from the
+# first three, most energy-loss plans lose (their Δ is also the trust region of the
+# quasi-Newton part of B).
 ROW_MARGIN = 0.3
 # Q₀ = this × (tr H / n) I: positive definite, small against H; Q₀ = I without H (a
 # linear objective, e.g. the duration).
