@@ -208,9 +208,11 @@ def test_a_build_solve_asks_for_what_the_builder_reads(ur10):
     assert not fastest.options.compute_duration_slope
     assert not fastest.options.warm_start_spline_coordinates
     # The minimum time of a task whose plans refine: at the first rung alone.
-    refining = conversions.problem_to_msg(dataclasses.replace(problem, options=SolverOptions(
-        interior_control_points=3, max_interior_control_points=9)))
-    first = conversions.build_solve_msg(refining, Objective.TIME, None, None, first_rung=3)
+    refines = dataclasses.replace(problem, options=SolverOptions(
+        interior_control_points=3, max_interior_control_points=9))
+    refining = conversions.problem_to_msg(refines)
+    first = conversions.build_solve_msg(conversions.with_plan_options(
+        refining, resolution.unrefined(refines).options), Objective.TIME, None, None)
     request = conversions.plan_request_from_msg(first, {'ur10': ur10}, DEFAULTS)
     assert resolution.ladder(request.problem.options.interior_control_points,
                              request.problem.options.max_interior_control_points) == [3]

@@ -654,18 +654,14 @@ def cost_model_task_from_msg(msg: ProblemMsg, robots: Mapping[str, Robot],
 
 
 def build_solve_msg(task: ProblemMsg, objective: Objective, duration_s: float | None,
-                    warm_start: tuple | None, first_rung: int | None = None) -> ProblemMsg:
+                    warm_start: tuple | None) -> ProblemMsg:
     """One solve of a cost-model build (``scheduling.build.TaskSolver``): the task's
     message for ``objective`` at ``duration_s`` (None: free), without the baseline, with
     dC*/dT where the duration is given, started from ``warm_start``
-    (``plan_warm_start``); ``first_rung``: with this many interior control points and no
-    refinement (``resolution.unrefined``). A build uses the cost, slope and spline
-    of a solve, not its samples: two of them (also for a long T4, which would exceed the
-    output-sample limit at the default period)."""
+    (``plan_warm_start``). A build uses the cost, slope and spline of a solve, not its
+    samples: two of them (also for a long T4, which would exceed the output-sample limit
+    at the default period)."""
     msg = copy.deepcopy(task)
-    if first_rung is not None:
-        msg.options.interior_control_points = first_rung
-        msg.options.max_interior_control_points = first_rung
     msg.objective = OBJECTIVE_CODES[objective]
     if duration_s is None:
         msg.duration_mode, msg.duration_s = ProblemMsg.DURATION_FREE, 0.0

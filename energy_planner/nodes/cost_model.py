@@ -45,6 +45,7 @@ from energy_planner.scheduling.build import (DEFAULT_INTERMEDIATE_SAMPLES,
 from energy_planner.scheduling.cache import CostModelCache, default_cache_path
 from energy_planner.scheduling.cost_model import DEFAULT_VALUE_WEIGHT
 from energy_planner.scheduling.task import cache_key
+from energy_planner.trajectory import resolution
 from energy_planner.trajectory.objective import Objective
 
 
@@ -223,19 +224,21 @@ class RosSolver:
         self.shared = shared
         self.reuse = reuse
 
-    def _solve(self, objective, duration_s, warm, what, first_rung=None) -> Solve:
-        msg = conversions.build_solve_msg(self.problem_msg, objective, duration_s,
-                                          None if warm is None else warm.warm_start,
-                                          first_rung)
+    def _solve(self, objective, duration_s, warm, what, task=None) -> Solve:
+        """The solve of the task's message (``task``, default its own) for ``objective``
+        at ``duration_s`` (None: free) from ``warm``."""
+        msg = conversions.build_solve_msg(self.problem_msg if task is None else task,
+                                          objective, duration_s,
+                                          None if warm is None else warm.warm_start)
         return self.shared.solve(
             conversions.message_key(msg),
             lambda: conversions.solve_from_plan(self.pool.solve(msg, what, self.cancel).plan),
             self.cancel, self.reuse)
 
     def minimum_time(self, problem):
-        # At the task's first rung alone (resolution.unrefined).
-        return self._solve(Objective.TIME, None, None, 'minimum time (T1)',
-                           problem.options.interior_control_points)
+        unrefined = conversions.with_plan_options(self.problem_msg,
+                                                  resolution.unrefined(problem).options)
+        return self._solve(Objective.TIME, None, None, 'minimum time (T1)', unrefined)
 
     def free_time(self, problem, warm=None):
         return self._solve(problem.objective, None, warm, 'free time (T2)')
