@@ -33,7 +33,7 @@ from bench import common  # noqa: E402
 
 # Benchmark sections, in the order they appear in BENCHMARKS.md (later: cost model,
 # scheduler — each a module bench/<name>.py).
-SECTIONS = ('trajectory', 'solvers', 'optimality', 'cost_model', 'scheduler',
+SECTIONS = ('trajectory', 'solvers', 'qp_solvers', 'optimality', 'cost_model', 'scheduler',
             'scheduler_milp', 'base_placement', 'collision')
 
 DOCS = REPO / 'docs'

@@ -6,8 +6,8 @@
 DAQP (Arnström, Bemporad, Axehill 2022) factors B once and works on the dual, adding
 and removing one row at a time; it is started from the active set of the previous
 subproblem, which near convergence is the final one, so that most subproblems end after
-a few pivots. Chosen by measurement against proxsuite, piqp, OSQP and quadprog on the
-subproblems of the reference problems (docs/BENCHMARKS.md, "QP subproblem"). The
+a few pivots. Chosen by measurement against ProxQP, PIQP, HiGHS and quadprog on the
+SQP's own subproblems (``bench/qp_solvers.py``; docs/BENCHMARKS.md, "QP subproblem"). The
 second-order correction of a step (``Subproblem.correct``) changes only the rows' bounds,
 so that it reuses the factorizations of B and of the rows (most of a solve's time at a
 hundred variables and more: 5 of 5.5 ms at P5 refined to k = 16) and the working set

@@ -1,0 +1,291 @@
+"""Benchmark of the QP solver inside the SQP (``trajectory/qp.py``): DAQP, warm-started
+from the last subproblem's active set as the SQP runs it, against other maintained QP
+solvers on the same subproblems.
+
+Every subproblem that the SQP solves in a plan is recorded as it is handed to DAQP
+(``qp.Subproblem.solve``: the regularized B, the gradient, the rows of the working set
+with the equalities, the bounds on d within the step bound, and the active set the SQP
+starts DAQP from), then solved again by each solver, one after the other in the order of
+the plan:
+
+- DAQP from the SQP's active set (what the product runs) and DAQP cold;
+- ProxQP (proxsuite's dense augmented-Lagrangian solver), PIQP (dense interior point),
+  HiGHS's QP and quadprog (Goldfarb–Idnani), cold, through qpsolvers. (ProxQP
+  warm-started from the last subproblem's primal-dual solution took its iteration limit
+  on a fifth of P5's subproblems, 2 s and more each: no faster start than cold.)
+
+A solve agrees where its step keeps the subproblem's rows and bounds to 1e-6 and its
+objective ½dᵀBd + gᵀd is within 1e-6 (relative to ½|d|ᵀB|d| + |g|ᵀ|d|, the scale of its
+terms) of DAQP's. Subproblems the SQP solved in their elastic form (no step keeps the
+linearization) are left out: their form is the product's own.
+
+``run(out_dir)`` writes ``qp_solvers_benchmark.json`` into ``out_dir`` and returns the
+markdown section for BENCHMARKS.md.
+"""
+from __future__ import annotations
+
+import dataclasses
+import statistics
+import sys
+import time
+from pathlib import Path
+
+if __package__ in (None, ''):        # run as a script: make `bench` importable
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+import daqp
+import numpy as np
+import qpsolvers
+from scipy import sparse
+
+from bench import common, solvers
+from energy_planner.problem_file import load_problem_file
+from energy_planner.trajectory import qp
+from energy_planner.trajectory.optimizer import plan
+from energy_planner.trajectory.problem import SolverOptions
+
+NAME = 'qp_solvers'
+JSON_NAME = 'qp_solvers_benchmark.json'
+# The plans whose subproblems are replayed: small, mid-size and the largest the product
+# solves (P5 refined to k = 16, its last rung 206 variables), collisions included.
+CASES = ('P1', 'P4', 'P5', 'P6', 'pick-above-place-payload (collisions)')
+REFINED = ('P5', 16)
+QUICK_CASES = ('P1', 'P5')
+SOLVERS = ('daqp', 'daqp cold', 'proxqp', 'piqp', 'highs', 'quadprog')
+TOLERANCE = 1e-6
+
+
+@dataclasses.dataclass
+class Recorded:
+    """One subproblem: minimize ½ dᵀ h d + gᵀ d  subject to  rows d ≤ upper_rows,
+    a_eq d = b_eq, lower ≤ d ≤ upper; ``sense`` DAQP's flags of the SQP's warm start."""
+
+    h: np.ndarray
+    g: np.ndarray
+    rows: np.ndarray
+    upper_rows: np.ndarray
+    a_eq: np.ndarray
+    b_eq: np.ndarray
+    lower: np.ndarray
+    upper: np.ndarray
+    sense: np.ndarray
+
+    @property
+    def size(self) -> int:
+        return len(self.g)
+
+    def objective(self, d: np.ndarray) -> tuple[float, float]:
+        """½dᵀhd + gᵀd and the scale of its terms."""
+        return (0.5 * d @ self.h @ d + self.g @ d,
+                0.5 * np.abs(d) @ np.abs(self.h) @ np.abs(d) + np.abs(self.g) @ np.abs(d))
+
+    def violation(self, d: np.ndarray) -> float:
+        worst = max(float(np.max(self.rows @ d - self.upper_rows, initial=0.0)),
+                    float(np.max(self.lower - d, initial=0.0)),
+                    float(np.max(d - self.upper, initial=0.0)))
+        if len(self.b_eq):
+            worst = max(worst, float(np.abs(self.a_eq @ d - self.b_eq).max()))
+        return worst
+
+
+def record(problem) -> list[Recorded]:
+    """The subproblems of one plan of ``problem``, in order (the elastic ones left out)."""
+    out = []
+    solve = qp.Subproblem.solve
+
+    def recording(self, hessian, gradient, c, jacobian, x, rows=None):
+        rows_mask = np.ones(len(c), bool) if rows is None else rows
+        m_all = len(c)
+        sense = np.zeros(self.size + int(rows_mask.sum()), dtype=np.int32)
+        sense[:self.size][self._active_bounds] = qp.ACTIVE
+        sense[self.size:][self.active_rows(m_all)[rows_mask]] = qp.ACTIVE
+        p = len(self.b_eq)
+        entry = Recorded(
+            qp._regularized(hessian), np.array(gradient), np.array(jacobian),
+            -c[rows_mask], self.a_eq, self.b_eq - self.a_eq @ x if p else np.zeros(0),
+            np.maximum(self.lower - x, -self.step_bound),
+            np.minimum(self.upper - x, self.step_bound), sense)
+        step = solve(self, hessian, gradient, c, jacobian, x, rows)
+        if step is not None and not step.elastic:
+            out.append(entry)
+        return step
+
+    qp.Subproblem.solve = recording
+    try:
+        plan(problem)
+    finally:
+        qp.Subproblem.solve = solve
+    return out
+
+
+def _daqp(s: Recorded, warm: bool):
+    n, m, p = s.size, len(s.upper_rows), len(s.b_eq)
+    a = np.ascontiguousarray(np.vstack([s.rows, s.a_eq]) if p else s.rows)
+    upper = np.concatenate([s.upper, s.upper_rows, s.b_eq])
+    lower = np.concatenate([s.lower, np.full(m, -qp.INFINITY), s.b_eq])
+    sense = np.zeros(n + m + p, dtype=np.int32)
+    sense[n + m:] = qp.EQUALITY
+    if warm:
+        sense[:n + m] = s.sense
+    d, _, flag, _ = daqp.solve(s.h, s.g, a, upper, lower, sense)
+    return np.asarray(d) if flag in qp.DAQP_OPTIMAL else None
+
+
+# Tolerances that reach DAQP's accuracy on these subproblems (their defaults, 1e-8 and
+# looser, leave steps whose objective differs from DAQP's by 1e-4 and more of its scale).
+QPSOLVERS_SETTINGS = {
+    'proxqp': {'backend': 'dense', 'eps_abs': 1e-10, 'eps_rel': 0.0},
+    'piqp': {'backend': 'dense', 'eps_abs': 1e-10, 'eps_rel': 1e-10},
+    'highs': {'primal_feasibility_tolerance': 1e-10, 'dual_feasibility_tolerance': 1e-10},
+    'quadprog': {},
+}
+
+
+def _qpsolvers(name: str):
+    """(prepare, solve) of a cold solve through qpsolvers: the Problem, sparse where
+    the solver takes CSC matrices, is built before the clock starts."""
+    def prepare(s: Recorded):
+        p = len(s.b_eq)
+        matrices = [s.h, s.rows, s.a_eq if p else None]
+        if name == 'highs':
+            matrices = [None if a is None else sparse.csc_matrix(a) for a in matrices]
+        h, rows, a_eq = matrices
+        return qpsolvers.Problem(h, s.g, rows, s.upper_rows, a_eq, s.b_eq if p else None,
+                                 _finite(s.lower), _finite(s.upper))
+
+    def solve(problem):
+        solution = qpsolvers.solve_problem(problem, name, **QPSOLVERS_SETTINGS[name])
+        return solution.x if solution.found else None
+    return prepare, solve
+
+
+def _solver(name: str):
+    """(prepare, solve) of a solver of SOLVERS; prepare is not timed."""
+    if name == 'daqp':
+        return (lambda s: s), (lambda s: _daqp(s, True))
+    if name == 'daqp cold':
+        return (lambda s: s), (lambda s: _daqp(s, False))
+    return _qpsolvers(name)
+
+
+def replay(subproblems: list[Recorded]) -> dict:
+    """Per solver: the time of each solve and how many agree with DAQP's step."""
+    reference = [_daqp(s, True) for s in subproblems]
+    out = {}
+    for name in SOLVERS:
+        prepare, solve = _solver(name)
+        times, agree, worst = [], 0, 0.0
+        for s, ref in zip(subproblems, reference):
+            prepared = prepare(s)
+            started = time.perf_counter()
+            d = solve(prepared)
+            times.append(time.perf_counter() - started)
+            if d is None or ref is None:
+                continue
+            f, scale = s.objective(d)
+            f_ref, _ = s.objective(ref)
+            gap = abs(f - f_ref) / max(scale, 1e-300)
+            worst = max(worst, gap)
+            agree += gap <= TOLERANCE and s.violation(d) <= TOLERANCE
+        out[name] = {'times_s': times, 'agree': agree, 'worst_gap': worst,
+                     'total_s': sum(times), 'median_s': statistics.median(times)}
+    return out
+
+
+def _span(sizes) -> str:
+    sizes = sorted(set(sizes))
+    return f'{sizes[0]}' if len(sizes) == 1 else f'{sizes[0]}–{sizes[-1]}'
+
+
+def _finite(bound: np.ndarray) -> np.ndarray:
+    """DAQP's ±1e30 as ±inf, the absent bound of the others."""
+    return np.where(np.abs(bound) >= qp.INFINITY, np.copysign(np.inf, bound), bound)
+
+
+def cases(quick: bool) -> dict:
+    """name → TrajectoryProblem: of the solvers benchmark, and P5 refined."""
+    problems = solvers.cases()
+    out = {name: problems[name] for name in (QUICK_CASES if quick else CASES)}
+    pid, k = REFINED
+    spec = next(s for p, s in load_problem_file(common.problems_path()).problems.items()
+                if p.startswith(pid + '-'))
+    out[f'{pid} refined to k = {k}'] = spec.problem(SolverOptions(
+        max_interior_control_points=k))
+    return out
+
+
+def _targets(data: dict) -> list[dict]:
+    missed, slower = [], []
+    warm = cold = 0.0
+    for name, case in data['cases'].items():
+        ours = case['solvers']['daqp']
+        warm += ours['total_s']
+        cold += case['solvers']['daqp cold']['total_s']
+        if ours['agree'] < case['subproblems']:
+            missed.append(f'{name}: {ours["agree"]} of {case["subproblems"]}')
+        faster = [s for s, r in case['solvers'].items()
+                  if not s.startswith('daqp') and r['agree'] == case['subproblems'] and
+                  r['total_s'] < ours['total_s']]
+        if faster:
+            slower.append(f'{name}: {", ".join(faster)}')
+    return [
+        {'name': 'DAQP from the SQP\'s active set solves every subproblem',
+         'passed': not missed, 'detail': '; '.join(missed) or 'all'},
+        {'name': 'no other library solves every subproblem of a plan in less time than '
+                 'DAQP from the SQP\'s active set', 'passed': not slower,
+         'detail': '; '.join(slower) or 'none'},
+        {'name': 'the SQP\'s warm start pays: DAQP from its active set takes less time over '
+                 'all plans than DAQP cold', 'passed': warm < cold,
+         'detail': f'{warm * 1e3:.0f} ms against {cold * 1e3:.0f} ms'}]
+
+
+def markdown(data: dict) -> str:
+    out = ['## QP subproblem', '',
+           common.reproduce(NAME) + f' Figures: `docs/{JSON_NAME}`.', '',
+           common.machine_line(data['machine']), '',
+           'The subproblems of one plan of each problem (default `SolverOptions`; P5 also '
+           'refined to k = 16, every rung), recorded as the SQP hands them to DAQP and '
+           'solved again by each solver in the order of the plan: DAQP from the SQP\'s '
+           'active set (the product) and cold; ProxQP and PIQP (dense), HiGHS and quadprog, '
+           'cold, through qpsolvers, at tolerances of 1e-10. *Agree*: the step keeps the rows and bounds to 1e-6 and its '
+           'objective is DAQP\'s to 1e-6 of the scale of its terms. Time: per solve, median '
+           'and the sum over the plan; ratio: the sum to DAQP\'s from the active set.', '']
+    rows = []
+    for name, case in data['cases'].items():
+        ours = case['solvers']['daqp']['total_s']
+        for solver, r in case['solvers'].items():
+            rows.append((name, f'{case["variables"]}', f'{case["rows"]}',
+                         f'{case["subproblems"]}', solver,
+                         f'{r["agree"]} of {case["subproblems"]}', f'{r["worst_gap"]:.0e}',
+                         common.ms(r['median_s']), common.ms(r['total_s']),
+                         f'{r["total_s"] / ours:.2f}'))
+    out += [common.table(('plan', 'variables n', 'rows (median)', 'subproblems', 'solver',
+                          'agree', 'largest gap', 'median [ms]', 'sum [ms]', 'ratio'), rows),
+            '']
+    out += common.targets_markdown(data['targets'])
+    return '\n'.join(out)
+
+
+def run(out_dir: Path, quick: bool = False) -> dict:
+    """Record and replay the subproblems; write ``qp_solvers_benchmark.json``."""
+    started = time.monotonic()
+    data = {'quick': quick, 'machine': common.machine(), 'cases': {}}
+    for name, problem in cases(quick).items():
+        subproblems = record(problem)
+        result = replay(subproblems)
+        data['cases'][name] = {
+            'subproblems': len(subproblems),
+            'variables': _span(s.size for s in subproblems),
+            'rows': int(statistics.median(len(s.upper_rows) for s in subproblems)),
+            'solvers': {s: {k: v for k, v in r.items() if k != 'times_s'}
+                        for s, r in result.items()}}
+        common.progress(f'  {name}: ' + ', '.join(
+            f'{s} {common.ms(r["total_s"])} ms ({r["agree"]}/{len(subproblems)})'
+            for s, r in result.items()))
+    data['targets'] = _targets(data)
+    return common.finish_section(NAME, out_dir, JSON_NAME, data, markdown, started)
+
+
+if __name__ == '__main__':
+    result = run(common.REPO / 'docs', quick='--quick' in sys.argv)
+    print(result['markdown'])
