@@ -3,10 +3,10 @@ from the last subproblem's active set as the SQP runs it, against other maintain
 solvers on the same subproblems.
 
 Every subproblem that the SQP solves in a plan is recorded as it is handed to DAQP
-(``qp.Subproblem.solve``: the regularized B, the gradient, the rows of the working set
-with the equalities, the bounds on d within the step bound, and the active set the SQP
-starts DAQP from), then solved again by each solver, one after the other in the order of
-the plan:
+(``daqp.Model.setup``'s arguments in ``qp.Subproblem.solve``: the regularized B, the
+gradient, the rows of the working set with the equalities, the bounds on d within the
+step bound, and the active set the SQP starts DAQP from), then solved again by each
+solver, one after the other in the order of the plan:
 
 - DAQP from the SQP's active set (what the product runs) and DAQP cold;
 - ProxQP (proxsuite's dense augmented-Lagrangian solver), PIQP (dense interior point),
@@ -28,6 +28,7 @@ import dataclasses
 import statistics
 import sys
 import time
+import types
 from pathlib import Path
 
 if __package__ in (None, ''):        # run as a script: make `bench` importable
@@ -57,22 +58,49 @@ TOLERANCE = 1e-6
 
 @dataclasses.dataclass
 class Recorded:
-    """One subproblem: minimize ½ dᵀ h d + gᵀ d  subject to  rows d ≤ upper_rows,
-    a_eq d = b_eq, lower ≤ d ≤ upper; ``sense`` DAQP's flags of the SQP's warm start."""
+    """One subproblem as the SQP hands it to DAQP (``daqp.Model.setup``'s arguments):
+    minimize ½ dᵀ h d + gᵀ d subject to lower ≤ (d, a d) ≤ upper, ``sense`` DAQP's flags
+    (equalities, and the active set the SQP starts from)."""
 
     h: np.ndarray
     g: np.ndarray
-    rows: np.ndarray
-    upper_rows: np.ndarray
-    a_eq: np.ndarray
-    b_eq: np.ndarray
-    lower: np.ndarray
-    upper: np.ndarray
+    a: np.ndarray
+    upper_all: np.ndarray
+    lower_all: np.ndarray
     sense: np.ndarray
 
     @property
     def size(self) -> int:
         return len(self.g)
+
+    @property
+    def _equality(self) -> np.ndarray:
+        return self.sense[self.size:] == qp.EQUALITY
+
+    @property
+    def lower(self) -> np.ndarray:
+        return self.lower_all[:self.size]
+
+    @property
+    def upper(self) -> np.ndarray:
+        return self.upper_all[:self.size]
+
+    @property
+    def rows(self) -> np.ndarray:
+        """The inequality rows (their lower bounds are absent: rows d ≤ upper_rows)."""
+        return self.a[~self._equality]
+
+    @property
+    def upper_rows(self) -> np.ndarray:
+        return self.upper_all[self.size:][~self._equality]
+
+    @property
+    def a_eq(self) -> np.ndarray:
+        return self.a[self._equality]
+
+    @property
+    def b_eq(self) -> np.ndarray:
+        return self.upper_all[self.size:][self._equality]
 
     def objective(self, d: np.ndarray) -> tuple[float, float]:
         """½dᵀhd + gᵀd and the scale of its terms."""
@@ -80,54 +108,48 @@ class Recorded:
                 0.5 * np.abs(d) @ np.abs(self.h) @ np.abs(d) + np.abs(self.g) @ np.abs(d))
 
     def violation(self, d: np.ndarray) -> float:
-        worst = max(float(np.max(self.rows @ d - self.upper_rows, initial=0.0)),
-                    float(np.max(self.lower - d, initial=0.0)),
-                    float(np.max(d - self.upper, initial=0.0)))
-        if len(self.b_eq):
-            worst = max(worst, float(np.abs(self.a_eq @ d - self.b_eq).max()))
-        return worst
+        row = np.concatenate([d, self.a @ d])
+        return max(float(np.max(row - self.upper_all, initial=0.0)),
+                   float(np.max(self.lower_all - row, initial=0.0)))
+
+
+class _RecordingModel:
+    """daqp.Model that keeps what its first solve after ``setup`` solved, where DAQP
+    found the optimum (a subproblem that fails goes on in its elastic form, which is
+    the product's own)."""
+
+    def __init__(self, out: list):
+        self._model, self._out, self._setup = daqp.Model(), out, None
+
+    def setup(self, h, g, a, upper, lower, sense):
+        self._setup = Recorded(*(np.array(v) for v in (h, g, a, upper, lower, sense)))
+        return self._model.setup(h, g, a, upper, lower, sense)
+
+    def solve(self):
+        result = self._model.solve()
+        if self._setup is not None and result[2] in qp.DAQP_OPTIMAL:
+            self._out.append(self._setup)
+        self._setup = None
+        return result
+
+    def update(self, **kwargs):
+        return self._model.update(**kwargs)
 
 
 def record(problem) -> list[Recorded]:
     """The subproblems of one plan of ``problem``, in order (the elastic ones left out)."""
     out = []
-    solve = qp.Subproblem.solve
-
-    def recording(self, hessian, gradient, c, jacobian, x, rows=None):
-        rows_mask = np.ones(len(c), bool) if rows is None else rows
-        m_all = len(c)
-        sense = np.zeros(self.size + int(rows_mask.sum()), dtype=np.int32)
-        sense[:self.size][self._active_bounds] = qp.ACTIVE
-        sense[self.size:][self.active_rows(m_all)[rows_mask]] = qp.ACTIVE
-        p = len(self.b_eq)
-        entry = Recorded(
-            qp._regularized(hessian), np.array(gradient), np.array(jacobian),
-            -c[rows_mask], self.a_eq, self.b_eq - self.a_eq @ x if p else np.zeros(0),
-            np.maximum(self.lower - x, -self.step_bound),
-            np.minimum(self.upper - x, self.step_bound), sense)
-        step = solve(self, hessian, gradient, c, jacobian, x, rows)
-        if step is not None and not step.elastic:
-            out.append(entry)
-        return step
-
-    qp.Subproblem.solve = recording
+    qp.daqp = types.SimpleNamespace(Model=lambda: _RecordingModel(out), solve=daqp.solve)
     try:
         plan(problem)
     finally:
-        qp.Subproblem.solve = solve
+        qp.daqp = daqp
     return out
 
 
 def _daqp(s: Recorded, warm: bool):
-    n, m, p = s.size, len(s.upper_rows), len(s.b_eq)
-    a = np.ascontiguousarray(np.vstack([s.rows, s.a_eq]) if p else s.rows)
-    upper = np.concatenate([s.upper, s.upper_rows, s.b_eq])
-    lower = np.concatenate([s.lower, np.full(m, -qp.INFINITY), s.b_eq])
-    sense = np.zeros(n + m + p, dtype=np.int32)
-    sense[n + m:] = qp.EQUALITY
-    if warm:
-        sense[:n + m] = s.sense
-    d, _, flag, _ = daqp.solve(s.h, s.g, a, upper, lower, sense)
+    sense = s.sense if warm else np.where(s.sense == qp.ACTIVE, 0, s.sense).astype(np.int32)
+    d, _, flag, _ = daqp.solve(s.h, s.g, s.a, s.upper_all, s.lower_all, sense)
     return np.asarray(d) if flag in qp.DAQP_OPTIMAL else None
 
 
