@@ -39,19 +39,17 @@ import numpy as np
 import qpsolvers
 from scipy import sparse
 
-from bench import common, solvers
-from energy_planner.problem_file import load_problem_file
+from bench import ab, common
+from bench.optimality import REFINE_TO
 from energy_planner.trajectory import qp
 from energy_planner.trajectory.optimizer import plan
-from energy_planner.trajectory.problem import SolverOptions
 
 NAME = 'qp_solvers'
 JSON_NAME = 'qp_solvers_benchmark.json'
 # The plans whose subproblems are replayed: small, mid-size and the largest the product
 # solves (P5 refined to k = 16, its last rung 206 variables), collisions included.
-CASES = ('P1', 'P4', 'P5', 'P6', 'pick-above-place-payload (collisions)')
-REFINED = ('P5', 16)
-QUICK_CASES = ('P1', 'P5')
+CASES = ('P1', 'P4', 'P5', 'P6', 'pick-above-place-payload (collisions)', 'P5 refined')
+QUICK_CASES = ('P1', 'P5', 'P5 refined')
 SOLVERS = ('daqp', 'daqp cold', 'proxqp', 'piqp', 'highs', 'quadprog')
 TOLERANCE = 1e-6
 
@@ -191,22 +189,24 @@ def _solver(name: str):
 
 
 def replay(subproblems: list[Recorded]) -> dict:
-    """Per solver: the time of each solve and how many agree with DAQP's step."""
-    reference = [_daqp(s, True) for s in subproblems]
-    out = {}
+    """Per solver: the time of each solve and how many agree with the step of DAQP from
+    the SQP's active set (the first of SOLVERS)."""
+    out, reference = {}, None
     for name in SOLVERS:
         prepare, solve = _solver(name)
-        times, agree, worst = [], 0, 0.0
-        for s, ref in zip(subproblems, reference):
+        times, steps = [], []
+        for s in subproblems:
             prepared = prepare(s)
             started = time.perf_counter()
-            d = solve(prepared)
+            steps.append(solve(prepared))
             times.append(time.perf_counter() - started)
+        reference = reference or steps
+        agree, worst = 0, 0.0
+        for s, d, ref in zip(subproblems, steps, reference):
             if d is None or ref is None:
                 continue
             f, scale = s.objective(d)
-            f_ref, _ = s.objective(ref)
-            gap = abs(f - f_ref) / max(scale, 1e-300)
+            gap = abs(f - s.objective(ref)[0]) / max(scale, 1e-300)
             worst = max(worst, gap)
             agree += gap <= TOLERANCE and s.violation(d) <= TOLERANCE
         out[name] = {'times_s': times, 'agree': agree, 'worst_gap': worst,
@@ -225,15 +225,10 @@ def _finite(bound: np.ndarray) -> np.ndarray:
 
 
 def cases(quick: bool) -> dict:
-    """name → TrajectoryProblem: of the solvers benchmark, and P5 refined."""
-    problems = solvers.cases()
-    out = {name: problems[name] for name in (QUICK_CASES if quick else CASES)}
-    pid, k = REFINED
-    spec = next(s for p, s in load_problem_file(common.problems_path()).problems.items()
-                if p.startswith(pid + '-'))
-    out[f'{pid} refined to k = {k}'] = spec.problem(SolverOptions(
-        max_interior_control_points=k))
-    return out
+    """name → TrajectoryProblem: of the solvers benchmark and P5 refined to
+    ``optimality.REFINE_TO`` (``ab.cases``' problems)."""
+    problems = ab.cases()
+    return {name: problems[name] for name in (QUICK_CASES if quick else CASES)}
 
 
 def _targets(data: dict) -> list[dict]:
@@ -266,10 +261,11 @@ def markdown(data: dict) -> str:
            common.reproduce(NAME) + f' Figures: `docs/{JSON_NAME}`.', '',
            common.machine_line(data['machine']), '',
            'The subproblems of one plan of each problem (default `SolverOptions`; P5 also '
-           'refined to k = 16, every rung), recorded as the SQP hands them to DAQP and '
-           'solved again by each solver in the order of the plan: DAQP from the SQP\'s '
+           f'refined to k = {REFINE_TO}, every rung), recorded as the SQP hands them to DAQP '
+           'and solved again by each solver in the order of the plan: DAQP from the SQP\'s '
            'active set (the product) and cold; ProxQP and PIQP (dense), HiGHS and quadprog, '
-           'cold, through qpsolvers, at tolerances of 1e-10. *Agree*: the step keeps the rows and bounds to 1e-6 and its '
+           'cold, through qpsolvers, at tolerances of 1e-10. *Agree*: the step keeps the '
+           'rows and bounds to 1e-6 and its '
            'objective is DAQP\'s to 1e-6 of the scale of its terms. Time: per solve, median '
            'and the sum over the plan; ratio: the sum to DAQP\'s from the active set.', '']
     rows = []
