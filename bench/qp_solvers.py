@@ -156,7 +156,8 @@ def _daqp(s: Recorded, warm: bool):
 QPSOLVERS_SETTINGS = {
     'proxqp': {'backend': 'dense', 'eps_abs': 1e-10, 'eps_rel': 0.0},
     'piqp': {'backend': 'dense', 'eps_abs': 1e-10, 'eps_rel': 1e-10},
-    'highs': {'primal_feasibility_tolerance': 1e-10, 'dual_feasibility_tolerance': 1e-10},
+    'highs': {'primal_feasibility_tolerance': 1e-10, 'dual_feasibility_tolerance': 1e-10,
+              'threads': 1},
     'quadprog': {},
 }
 

@@ -175,3 +175,23 @@ def test_a_method_name_is_parsed_or_refused_naming_the_field():
     with pytest.raises(SchedulingError) as raised:
         schedule_by(random_problem(0), 'milp')
     assert raised.value.field == 'method'
+
+
+def test_the_milp_solves_after_another_user_of_highs_set_its_threads_up_otherwise():
+    """HiGHS's process-wide scheduler, set up for two threads by another solve in the
+    process, would fail the MILP's one-thread solve at once; the schedule is still the
+    DP's."""
+    import highspy
+    other = highspy.Highs()
+    other.setOptionValue('output_flag', False)
+    other.setOptionValue('threads', 2)
+    other.addVars(1, np.array([0.0]), np.array([1.0]))
+    other.run()
+    assert highspy.Highs.getThreadSchedulerNumThreads() == 2
+    base = cubic(2.0, 1.0)
+    pairs = {(i, j): _pair(start + 0.3 * i, base, width=1.2, d=1.5, longest=5.0)
+             for j, start in enumerate((0.5, 1.5, 2.5)) for i in range(2)}
+    problem = SchedulingProblem(2, 3, pairs, completion_time=10.0, n_time_points=41)
+    result = schedule_milp(problem, options=EXACT)
+    assert_valid(problem, result)
+    assert _close(result.total_cost, schedule(problem).total_cost)

@@ -464,6 +464,12 @@ def schedule_milp(problem: SchedulingProblem, *, check: bool = True,
                                          for i in range(n)))
     idle_total = sum(problem.idle_power_of(i) * problem.completion_time for i in range(n))
     model, dropped_cols = _build(problem, pairs_by_robot, order, penalty)
+    if highspy.Highs.getThreadSchedulerNumThreads() not in (0, 1):
+        # HiGHS runs the solves of a process on one scheduler, whose thread count the
+        # first solve fixes; a solve that asks for another fails at once (model status
+        # "Not Set"). Another user of HiGHS in the process, with its default threads,
+        # may have set it up: set it up again for one.
+        highspy.Highs.resetGlobalScheduler(True)
     highs = highspy.Highs()
     highs.setOptionValue('output_flag', False)
     highs.setOptionValue('threads', 1)
