@@ -38,8 +38,9 @@ iteration limit).
 The iteration stops by tolerances only: the KKT conditions at (x_k, λ_k) — stationarity
 ‖∇f + ∇cᵀλ + A_eqᵀ μ + ν_box‖_∞, feasibility, complementarity — below ``tolerance``; or
 an objective that has not changed by more than ``f_tolerance`` over several iterations,
-at a feasible iterate or at the feasible point of its restoration (``_restored``); or a
-step too short to change x. Every quantity is a deterministic function of x_0 and the
+at a feasible iterate or, over RESTORATION_STALL_ITERATIONS, at the feasible point of
+an infeasible one's restoration (``_restored``); or a step too short to change x.
+Every quantity is a deterministic function of x_0 and the
 problem, so the same inputs give the same plan however busy the machine is; the
 caller's ``deadline`` is only a safety net.
 """
@@ -80,6 +81,11 @@ ROW_MARGIN = 0.3
 # Q₀ = this × (tr H / n) I: positive definite, small against H; Q₀ = I without H (a
 # linear objective, e.g. the duration).
 QUASI_START = 1e-4
+# An infeasible iterate is restored (``_restored``) where the objective has stalled over
+# this many iterations, twice ``Options.stall_iterations``: over 2, O4's solve at k₀ = 5
+# ended 11 iterations in at 5577.7 (its plan there is 5009.6, which the rungs' path
+# reaches 57 iterations later; the default plan 11 % dearer than on uniform knots).
+RESTORATION_STALL_ITERATIONS = 4
 
 
 class Nlp(Protocol):
@@ -241,8 +247,13 @@ def minimize(nlp: Nlp, x0: np.ndarray, options: Options = Options(), *,
             if kkt <= options.tolerance and feasible:
                 termination, converged = 'converged', True
                 break
-            if _stalled(history, options):
-                restored = current if feasible else _restored(nlp, evaluate, current, rows)
+            if _stalled(history, options, options.stall_iterations):
+                if feasible:
+                    restored = current
+                elif _stalled(history, options, RESTORATION_STALL_ITERATIONS):
+                    restored = _restored(nlp, evaluate, current, rows)
+                else:
+                    restored = None
                 if restored is not None and \
                         restored.violation <= options.feasibility_tolerance:
                     current = restored
@@ -281,15 +292,15 @@ def minimize(nlp: Nlp, x0: np.ndarray, options: Options = Options(), *,
                   history)
 
 
-def _stalled(history, options: Options) -> bool:
+def _stalled(history, options: Options, iterations: int) -> bool:
     """The objective has changed by at most ``f_tolerance`` (relative) over the last
-    ``stall_iterations`` iterations: where the curvature model misses a direction (a
+    ``iterations`` iterations: where the curvature model misses a direction (a
     negative curvature of the Lagrangian that Q ⪰ 0 cannot represent), the KKT residual
     can stay above its tolerance while the iterates creep, each moving the objective by
     less than the model's over-estimated curvature lets it."""
-    if len(history) <= options.stall_iterations:
+    if len(history) <= iterations:
         return False
-    f = np.array([h[0] for h in history[-options.stall_iterations - 1:]])
+    f = np.array([h[0] for h in history[-iterations - 1:]])
     return bool(np.ptp(f) <= options.f_tolerance * max(abs(f[-1]), 1e-300))
 
 
@@ -308,11 +319,10 @@ def _restored(nlp, evaluate, current: Iterate, rows) -> Iterate | None:
     violation falling by a factor 0.57 per iteration from 2·10⁻⁶). None where the
     linearization admits no step.
 
-    Measured by ``bench/ab.py`` against the stall at feasible iterates alone (all 23
-    plans, least CPU time of 2): P6 refined 0.77, O5 refined 0.76, but O4 refined 1.31
-    (its solve at k₀ = 5 ends where the objective first stalls, 11 iterations in,
-    and the rungs after it find a plan 0.29 % cheaper in more) and the demo cell's task T1
-    from home 1.12; all 0.98, every other cost the same to 0.004 %."""
+    Measured by ``bench/ab.py`` against no restoration (RESTORATION_STALL_ITERATIONS at
+    10⁶; all 23 plans, least CPU time of 2): O5 refined 0.77, P6 refined 0.94, the demo
+    cell's task T1 from home 1.08 (its SQP stage ends 49 evaluations sooner, the NLopt
+    stage after it takes longer); all 0.96, every cost the same to 0.005 %."""
     eq_rhs = nlp.b_eq - nlp.a_eq @ current.x if len(nlp.b_eq) else np.zeros(0)
     d = qp.least_change(current.jacobian, -current.c[rows], nlp.lower - current.x,
                         nlp.upper - current.x, nlp.a_eq, eq_rhs)
