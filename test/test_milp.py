@@ -182,6 +182,7 @@ def test_the_milp_solves_after_another_user_of_highs_set_its_threads_up_otherwis
     process, would fail the MILP's one-thread solve at once; the schedule is still the
     DP's."""
     import highspy
+    highspy.Highs.resetGlobalScheduler(True)     # as in a process that has not solved yet
     other = highspy.Highs()
     other.setOptionValue('output_flag', False)
     other.setOptionValue('threads', 2)
