@@ -255,3 +255,49 @@ def test_the_least_change_onto_a_polyhedron_is_the_projection_and_none_where_emp
     assert qp.least_change(np.array([[1.0, 0.0], [-1.0, 0.0]]), np.array([-1.0, -1.0]),
                            np.full(2, -5.0), np.full(2, 5.0), np.zeros((0, 2)),
                            np.zeros(0)) is None
+
+
+def test_the_least_change_removes_a_violation_below_the_qp_solvers_own_tolerance():
+    """A row broken by 5·10⁻⁷ (DAQP's default primal tolerance, 10⁻⁶, calls that held):
+    the step is still the projection, and the row holds to 10⁻¹⁰ after it."""
+    a = np.array([[3.0, -4.0]])
+    d = qp.least_change(a, np.array([-5e-7]), np.full(2, -1.0), np.full(2, 1.0),
+                        np.zeros((0, 2)), np.zeros(0))
+    np.testing.assert_allclose(d, a[0] * (-5e-7 / 25.0), rtol=1e-6)
+    assert a[0] @ d + 5e-7 <= 1e-10
+
+
+
+@dataclasses.dataclass
+class FlatNlp:
+    """minimize 1 − ε x₁ subject to ‖x‖² ≤ 1, without a known curvature: an objective so
+    flat that it stalls (``Options.f_tolerance``) within a few iterations, wherever they
+    are; its optimum 1 − ε at (1, 0)."""
+
+    epsilon: float = 1e-5
+    size: int = 2
+
+    def __post_init__(self):
+        self.lower, self.upper = np.full(self.size, -2.0), np.full(self.size, 2.0)
+        self.a_eq, self.b_eq = np.zeros((0, self.size)), np.zeros(0)
+
+    def values(self, x):
+        return 1.0 - self.epsilon * x[0], np.array([x @ x - 1.0])
+
+    def derivatives(self, x, rows):
+        return np.array([-self.epsilon, 0.0]), (2.0 * x[None, :])[rows]
+
+    def curvature(self, x):
+        return np.zeros((self.size, self.size))
+
+
+def test_a_stalled_objective_at_an_infeasible_iterate_ends_at_its_restored_point():
+    """From just outside the disc the objective stalls while the iterate still breaks the
+    row (by 10⁻⁵); the run ends converged, by the objective's tolerance, at the point the
+    restoration made feasible, which is within that tolerance of the optimum."""
+    nlp, options = FlatNlp(), sqp.Options()
+    result = sqp.minimize(nlp, np.array([0.6, 0.8001]), options)
+    assert result.termination == 'converged (objective change below tolerance)'
+    assert result.history[-1][1] > 10 * options.feasibility_tolerance
+    assert result.violation <= options.feasibility_tolerance
+    assert result.f - (1.0 - nlp.epsilon) <= options.f_tolerance

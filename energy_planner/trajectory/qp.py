@@ -37,6 +37,10 @@ REGULARIZATION = 1e-9
 ELASTIC_WEIGHT = 1e3
 ELASTIC_REGULARIZATION = 1e-3
 DAQP_OPTIMAL = (1, 2)      # optimal; optimal with a soft constraint / subopt. bound
+# DAQP's primal tolerance in ``least_change``: its default, 10⁻⁶, leaves a row violated
+# by up to ten times the SQP's feasibility tolerance (10⁻⁷), which a projection onto the
+# rows is there to meet.
+PROJECTION_TOLERANCE = 1e-10
 
 
 @dataclass(frozen=True)
@@ -184,7 +188,7 @@ def least_change(a: np.ndarray, b: np.ndarray, lower: np.ndarray, upper: np.ndar
 
         argmin ½‖d‖²  subject to  a d ≤ b,  lower ≤ d ≤ upper,  a_eq d = b_eq,
 
-    by DAQP; None where no d satisfies them."""
+    by DAQP, every row held to PROJECTION_TOLERANCE; None where no d satisfies them."""
     n = a.shape[1]
     rows = np.ascontiguousarray(np.vstack([a, a_eq]))
     upper_all = np.concatenate([np.minimum(upper, INFINITY), b, b_eq])
@@ -192,6 +196,7 @@ def least_change(a: np.ndarray, b: np.ndarray, lower: np.ndarray, upper: np.ndar
                                 b_eq])
     sense = np.zeros(len(upper_all), dtype=np.int32)
     sense[n + len(b):] = EQUALITY
-    d, _, flag, _ = daqp.solve(np.eye(n), np.zeros(n), rows, upper_all, lower_all, sense)
+    d, _, flag, _ = daqp.solve(np.eye(n), np.zeros(n), rows, upper_all, lower_all, sense,
+                               primal_tol=PROJECTION_TOLERANCE)
     return np.asarray(d) if flag in DAQP_OPTIMAL else None
 

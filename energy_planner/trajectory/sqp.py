@@ -36,11 +36,13 @@ decrease of f (measured: P5 refined to k = 12 crept in steps of 10⁻⁴ rad to 
 iteration limit).
 
 The iteration stops by tolerances only: the KKT conditions at (x_k, λ_k) — stationarity
-‖∇f + ∇cᵀλ + A_eqᵀ μ + ν_box‖_∞, feasibility, complementarity — below ``tolerance``; or,
-at feasible iterates, an objective that has not changed by more than ``f_tolerance``
-over several iterations; or a step too short to change x. Every quantity is a deterministic function of x_0 and the
-problem, so the same inputs give the same plan however busy the machine is; the
-caller's ``deadline`` is only a safety net.
+‖∇f + ∇cᵀλ + A_eqᵀ μ + ν_box‖_∞, feasibility, complementarity — below ``tolerance``; or
+an objective that has not changed by more than ``f_tolerance`` over several iterations,
+all feasible, or, in a converged run's tail (RESTORATION_STALL_ITERATIONS), at the
+feasible point of an infeasible iterate's restoration (``_restored``); or a step too
+short to change x. Every quantity is a deterministic function of x_0 and the problem, so
+the same inputs give the same plan however busy the machine is; the caller's
+``deadline`` is only a safety net.
 """
 from __future__ import annotations
 
@@ -79,6 +81,16 @@ ROW_MARGIN = 0.3
 # Q₀ = this × (tr H / n) I: positive definite, small against H; Q₀ = I without H (a
 # linear objective, e.g. the duration).
 QUASI_START = 1e-4
+# An infeasible iterate is restored (``_restored``) where the objective has stalled over
+# RESTORATION_STALL_ITERATIONS iterations, twice ``Options.stall_iterations``, and the
+# subproblem's step is at most RESTORATION_STEP long (|d|∞, rad or s): the tail of a
+# converged run, whose steps creep along the boundary. Measured by ``bench/ab.py --cell``
+# (least CPU time of 2): a stall over 2 ended O4's solve at k₀ = 5 at 5577.7, where its
+# plan is 5009.6; without the step bound, runs that stall on their way, with steps of
+# 0.07–0.5, ended there too: the demo cell's C(T) moved by −1.2 … +2.9 % (its Table 4.1
+# 3.8 % dearer where, besides, a feasible last iterate sufficed).
+RESTORATION_STALL_ITERATIONS = 4
+RESTORATION_STEP = 0.01
 
 
 class Nlp(Protocol):
@@ -240,9 +252,20 @@ def minimize(nlp: Nlp, x0: np.ndarray, options: Options = Options(), *,
             if kkt <= options.tolerance and feasible:
                 termination, converged = 'converged', True
                 break
-            if feasible and _stalled(history, options):
-                termination, converged = 'converged (objective change below tolerance)', True
-                break
+            if _stalled(history, options, options.stall_iterations):
+                if all(h[1] <= options.feasibility_tolerance
+                       for h in history[-options.stall_iterations - 1:]):
+                    restored = current
+                elif not feasible and float(np.abs(d).max()) <= RESTORATION_STEP and \
+                        _stalled(history, options, RESTORATION_STALL_ITERATIONS):
+                    restored = _restored(nlp, evaluate, current, rows)
+                else:
+                    restored = None
+                if restored is not None and \
+                        restored.violation <= options.feasibility_tolerance:
+                    current = restored
+                    termination, converged = 'converged (objective change below tolerance)', True
+                    break
             reduction = _linear_reduction(nlp, current, d, rows)
             penalty = max(penalty, _elastic_penalty(current, d, hessian, scale, reduction)
                           if step.elastic else PENALTY_FACTOR * float(np.max(np.abs(
@@ -276,19 +299,40 @@ def minimize(nlp: Nlp, x0: np.ndarray, options: Options = Options(), *,
                   history)
 
 
-def _stalled(history, options: Options) -> bool:
+def _stalled(history, options: Options, iterations: int) -> bool:
     """The objective has changed by at most ``f_tolerance`` (relative) over the last
-    ``stall_iterations`` iterations, all feasible: where the curvature model misses a
-    direction (a negative curvature of the Lagrangian that Q ⪰ 0 cannot represent), the
-    KKT residual can stay above its tolerance while the iterates creep, each moving the
-    objective by less than the model's over-estimated curvature lets it."""
-    if len(history) <= options.stall_iterations:
+    ``iterations`` iterations: where the curvature model misses a direction (a
+    negative curvature of the Lagrangian that Q ⪰ 0 cannot represent), the KKT residual
+    can stay above its tolerance while the iterates creep, each moving the objective by
+    less than the model's over-estimated curvature lets it."""
+    if len(history) <= iterations:
         return False
-    recent = history[-options.stall_iterations - 1:]
-    f = np.array([h[0] for h in recent])
-    violations = np.array([h[1] for h in recent])
-    return bool(np.all(violations <= options.feasibility_tolerance) and
-                np.ptp(f) <= options.f_tolerance * max(abs(f[-1]), 1e-300))
+    f = np.array([h[0] for h in history[-iterations - 1:]])
+    return bool(np.ptp(f) <= options.f_tolerance * max(abs(f[-1]), 1e-300))
+
+
+def _restored(nlp, evaluate, current: Iterate, rows) -> Iterate | None:
+    """The point x + d of the shortest step onto the linearization of the subproblem's
+    rows, the bounds and the equalities (``qp.least_change``),
+
+        d = argmin ½‖d‖²  subject to  c + J d ≤ 0,  l ≤ x + d ≤ u,  A_eq (x + d) = b_eq:
+
+    a Gauss–Newton step on the violation alone, which from a violation v leaves one of
+    order v² (the rows' curvature times |d|² ∼ v²). Where the objective has settled at
+    an infeasible iterate, the SQP steps themselves remove the violation only linearly:
+    each moves x along the curved boundary of an active row by a step that the model
+    of f still asks for, and breaks the row again by that step's curvature term
+    (measured: P6 refined to k = 16, 10 of the 32 iterations of its last rung, the
+    violation falling by a factor 0.57 per iteration from 2·10⁻⁶). None where the
+    linearization admits no step.
+
+    Measured by ``bench/ab.py --cell`` against the stall test at feasible iterates alone
+    (least CPU time of 2): P6 refined 0.93, O5 refined 0.88, every other plan the same;
+    all 0.967; the demo cell's C(T) the same to 0.011 %, its builds' CPU time 0.999."""
+    eq_rhs = nlp.b_eq - nlp.a_eq @ current.x if len(nlp.b_eq) else np.zeros(0)
+    d = qp.least_change(current.jacobian, -current.c[rows], nlp.lower - current.x,
+                        nlp.upper - current.x, nlp.a_eq, eq_rhs)
+    return None if d is None else evaluate(_clip(nlp, current.x + d))
 
 
 def _rows_in_subproblem(nlp, point: Iterate, subproblem) -> np.ndarray:
