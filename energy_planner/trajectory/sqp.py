@@ -88,7 +88,8 @@ QUASI_START = 1e-4
 # (least CPU time of 2): a stall over 2 ended O4's solve at k₀ = 5 at 5577.7, where its
 # plan is 5009.6; without the step bound, runs that stall on their way, with steps of
 # 0.07–0.5, ended there too: the demo cell's C(T) moved by −1.2 … +2.9 % (its Table 4.1
-# 3.8 % dearer where, besides, a feasible last iterate sufficed).
+# 3.8 % dearer where, besides, a feasible last iterate sufficed); at 0.05, by −0.5 …
+# +2.9 %, with no plan of the benchmark faster than at 0.01.
 RESTORATION_STALL_ITERATIONS = 4
 RESTORATION_STEP = 0.01
 
